@@ -1,0 +1,230 @@
+"""The Navarro schematic eye: accommodation-dependent, aspheric, dispersive (ray-traced).
+
+Navarro, Santamaria & Bescos, "Accommodation-dependent model of the human eye with aspherics",
+JOSA A 2, 1273-1281 (1985); wide-angle version (spherical retina, vitreous chosen for emmetropia at
+543 nm) Escudero-Sanz & Navarro, "Off-axis aberrations of a wide-angle schematic eye model",
+JOSA A 16, 1881-1891 (1999).
+
+Unaccommodated surfaces (radius R mm, conic k, thickness to the next surface mm, medium after):
+
+=================  ========  ========  =========  ===========
+surface            R         k         thickness  medium
+=================  ========  ========  =========  ===========
+cornea front        7.72     -0.26      0.55      cornea
+cornea back         6.50      0         3.05      aqueous
+iris (stop)         plane     -         0         aqueous
+lens front         10.2      -3.1316    4.0       lens
+lens back          -6.0      -1.0      16.3203    vitreous
+retina            -12.0       0          -          -
+=================  ========  ========  =========  ===========
+
+Accommodation A (dioptres, Navarro 1985 Table 4 / Eqs. 9-14; ``ln`` natural):
+``R_lens_front = 10.2 - 1.75 ln(A+1)``, ``R_lens_back = -6.0 + 0.2294 ln(A+1)``,
+``aqueous = 3.05 - 0.05 ln(A+1)``, ``lens thickness = 4.0 + 0.1 ln(A+1)``,
+``k_front = -3.1316 - 0.34 ln(A+1)``, ``k_back = -1.0 - 0.125 ln(A+1)``,
+``n_lens = n_lens(lambda) + 9e-5 (10 A + A^2)``. The vitreous (and so the axial length 23.9203 mm) is
+fixed, as in the model.
+
+Dispersion (Navarro 1985 Eq. 15 and Table 3, Herzberger-type interpolation):
+``n(lambda) = a1 n(365) + a2 n(486.1) + a3 n(656.3) + a4 n(1014)``,
+``a_i = A0_i + A1_i lambda^2 + P_i L + R_i L^2``, ``L = 1 / (lambda^2 - 0.1673^2)``, lambda in um.
+It reproduces Escudero-Sanz & Navarro's Table 1 indices at 458, 543, 589.3 and 632.8 nm to 1e-4
+(e.g. 543 nm: 1.3777, 1.3391, 1.4222, 1.3377).
+
+Verification of every number is listed in the report accompanying this module (sources: visisipy
+``NavarroGeometry``/``NavarroMaterials*``, optiland ``NavarroWideAngleEye`` and its paraxial test
+values, ISETBio ``navarroLensCreate``/``getNavarroRefractiveIndices``, SpikeFinder
+``NavarroRefractiveIndices``, a MATLAB ``mb.body.Navarro`` checked against the 1985 tables).
+
+Approximations: homogeneous lens (the real lens has a gradient index), centred surfaces, geometric
+optics; the 1985 formulas are fits for 0-10 D.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from vcsim.errors import VcsimError
+from vcsim.eyes.chromatic import check_wavelength_nm
+from vcsim.eyes.schematic import SchematicEye
+from vcsim.eyes.surfaces import Material, OpticalSystem, Surface, register_material
+
+__all__ = ["HERZBERGER", "NAVARRO_MEDIA", "VITREOUS_MM", "navarro_eye", "navarro_index", "navarro_surfaces"]
+
+#: Media indices at 365, 486.1, 656.3 and 1014 nm (Navarro 1985 Table 3).
+NAVARRO_MEDIA = {
+    "cornea": (1.3975, 1.3807, 1.37405, 1.3668),
+    "aqueous": (1.3593, 1.3422, 1.3354, 1.3278),
+    "lens": (1.4492, 1.42625, 1.4175, 1.4097),
+    "vitreous": (1.3565, 1.3407, 1.3341, 1.3273),
+}
+#: Herzberger-type coefficients (A0, A1, P, R) of a1..a4 (Navarro 1985; Atchison & Smith 2005).
+HERZBERGER = np.array([
+    [0.66147196, -0.40352796, -0.28046790, 0.03385979],
+    [-4.20146383, 2.73508956, 1.50543784, -0.11593235],
+    [6.29834237, -4.69409935, -1.57508650, 0.10293038],
+    [-1.75835059, 2.36253794, 0.35011657, -0.02085782],
+])
+LAMBDA0_UM = 0.1673
+VITREOUS_MM = 16.3203  # Escudero-Sanz & Navarro (1999): emmetropic at 543 nm
+VITREOUS_1985_MM = 16.40398  # Navarro et al. (1985) unaccommodated, 589.3 nm indices of its Table 1
+MAX_ACCOMMODATION_D = 10.0
+
+
+def navarro_index(medium: str, wavelength_nm: float, accommodation_d: float = 0.0) -> float:
+    """Refractive index of a Navarro medium at a wavelength (and accommodation, for the lens).
+
+    Parameters
+    ----------
+    medium : {"cornea", "aqueous", "lens", "vitreous"}
+    wavelength_nm : float
+    accommodation_d : float, optional
+        Adds ``9e-5 (10 A + A^2)`` to the lens (Navarro 1985 Table 4).
+
+    Returns
+    -------
+    float
+
+    References
+    ----------
+    Navarro, Santamaria & Bescos, JOSA A 2, 1273 (1985), Eq. 15 and Tables 3-4.
+    """
+    if medium not in NAVARRO_MEDIA:
+        raise VcsimError(f"unknown Navarro medium {medium!r}")
+    lam = check_wavelength_nm(wavelength_nm) * 1e-3
+    el = 1.0 / (lam * lam - LAMBDA0_UM ** 2)
+    a = HERZBERGER @ np.array([1.0, lam * lam, el, el * el])
+    n = float(np.dot(a, NAVARRO_MEDIA[medium]))
+    if medium == "lens":
+        n += 9e-5 * (10.0 * accommodation_d + accommodation_d ** 2)
+    return n
+
+
+def _medium(name: str, accommodation_d: float = 0.0) -> Material:
+    label = f"navarro-{name}" if accommodation_d == 0 else f"navarro-{name}(A={accommodation_d:.6g})"
+    return Material(label, lambda nm, name=name, a=accommodation_d: navarro_index(name, nm, a))
+
+
+for _m in NAVARRO_MEDIA:
+    register_material(_medium(_m))
+
+
+def _check_accommodation(a: float, max_d: float) -> float:
+    try:
+        a = float(a)
+    except (TypeError, ValueError):
+        raise VcsimError(f"eye accommodation_d must be a number, not {a!r}") from None
+    if not (math.isfinite(a) and 0.0 <= a <= max_d):
+        raise VcsimError(f"eye accommodation_d must be within 0-{max_d:g} D (Navarro model), not {a:g}")
+    return a
+
+
+def navarro_surfaces(accommodation_d: float = 0.0, *, vitreous_mm: float = VITREOUS_MM) -> list[Surface]:
+    """The Navarro eye's surfaces (cornea vertex first, retina last) for accommodation A.
+
+    Parameters
+    ----------
+    accommodation_d : float, optional
+        A in dioptres (0-10).
+    vitreous_mm : float, optional
+        Lens back to retina (16.3203: Escudero-Sanz & Navarro 1999; 16.40398: Navarro 1985 at
+        589.3 nm). A longer vitreous makes an axially myopic eye.
+
+    Returns
+    -------
+    list of Surface
+
+    References
+    ----------
+    Navarro et al., JOSA A 2, 1273 (1985), Tables 1 and 4; Escudero-Sanz & Navarro, JOSA A 16, 1881
+    (1999), Table 1.
+    """
+    a = _check_accommodation(accommodation_d, MAX_ACCOMMODATION_D)
+    if not (math.isfinite(vitreous_mm) and vitreous_mm > 0):
+        raise VcsimError(f"vitreous_mm must be positive, not {vitreous_mm!r}")
+    ln = math.log(a + 1.0)
+    return [
+        Surface(7.72, -0.26, 0.55, _medium("cornea"), name="cornea front"),
+        Surface(6.50, 0.0, 3.05 - 0.05 * ln, _medium("aqueous"), name="cornea back"),
+        Surface(math.inf, 0.0, 0.0, _medium("aqueous"), is_stop=True, name="iris"),
+        Surface(10.2 - 1.75 * ln, -3.1316 - 0.34 * ln, 4.0 + 0.1 * ln, _medium("lens", a), name="lens front"),
+        Surface(-6.0 + 0.2294 * ln, -1.0 - 0.125 * ln, float(vitreous_mm), _medium("vitreous"), name="lens back"),
+        Surface(-12.0, 0.0, 0.0, None, name="retina"),
+    ]
+
+
+def _focus_vergence(a: float, wavelength_nm: float, vitreous_mm: float) -> float:
+    return OpticalSystem(navarro_surfaces(a, vitreous_mm=vitreous_mm)).paraxial(wavelength_nm).focus_vergence_d
+
+
+def navarro_eye(pupil_mm: float = 6.0, distance_mm: float = 250.0, *, accommodation_d: float | None = None,
+                focus_mm: float | None = None, wavelength_nm: float = 555.0, vitreous_mm: float = VITREOUS_MM,
+                max_accommodation_d: float = MAX_ACCOMMODATION_D, mapping: str = "paraxial") -> SchematicEye:
+    """The Navarro schematic eye as a :class:`~vcsim.eyes.schematic.SchematicEye`.
+
+    Parameters
+    ----------
+    pupil_mm : float, optional
+        Entrance-pupil diameter (the iris is sized by the paraxial pupil magnification).
+    distance_mm : float, optional
+        Entrance pupil to display.
+    accommodation_d : float, optional
+        Accommodation A (0 to ``max_accommodation_d``); default 0 unless ``focus_mm`` is given.
+    focus_mm : float, optional
+        Instead of A: the distance from the entrance pupil to focus at; A is solved so that the
+        paraxial retina conjugate is there (one-line VcsimError if it needs A < 0 or A > max).
+    wavelength_nm : float, optional
+        Default 555 nm (the unaccommodated eye is then ~0.05 D hyperopic: it is emmetropic at 543).
+    vitreous_mm : float, optional
+        See :func:`navarro_surfaces`.
+    max_accommodation_d : float, optional
+        Upper limit for A (10 D, the range of the 1985 fits).
+    mapping : {"paraxial", "chief-ray"}, optional
+        Retina-to-display mapping of the perceived position (see :mod:`vcsim.eyes.schematic`).
+
+    Returns
+    -------
+    SchematicEye
+        ``at_wavelength`` keeps the accommodation.
+
+    References
+    ----------
+    Navarro, Santamaria & Bescos, JOSA A 2, 1273 (1985); Escudero-Sanz & Navarro, JOSA A 16, 1881 (1999).
+    """
+    nm = check_wavelength_nm(wavelength_nm)
+    max_d = float(max_accommodation_d)
+    if not (math.isfinite(max_d) and 0 <= max_d <= MAX_ACCOMMODATION_D):
+        raise VcsimError(f"max_accommodation_d must be within 0-{MAX_ACCOMMODATION_D:g} D")
+    if accommodation_d is not None and focus_mm is not None:
+        raise VcsimError("give the Navarro eye accommodation_d or focus_mm, not both")
+    if focus_mm is not None:
+        try:
+            f = float(focus_mm)
+        except (TypeError, ValueError):
+            raise VcsimError(f"eye focus_mm must be a number, not {focus_mm!r}") from None
+        if not f > 0:
+            raise VcsimError(f"eye focus_mm must be positive, not {focus_mm!r}")
+        target = 0.0 if math.isinf(f) else 1000.0 / f
+        v0 = _focus_vergence(0.0, nm, vitreous_mm)
+        v1 = _focus_vergence(max_d, nm, vitreous_mm)
+        if target < v0 - 1e-12:
+            raise VcsimError(f"the Navarro eye cannot focus at {f:g} mm: it would need negative accommodation "
+                             f"(its far point is {1000.0 / v0 if v0 > 0 else math.inf:.4g} mm at {nm:g} nm)")
+        if target > v1:
+            raise VcsimError(f"the Navarro eye cannot focus at {f:g} mm: it needs more than {max_d:g} D of "
+                             f"accommodation (near point {1000.0 / v1:.4g} mm)")
+        acc = 0.0 if target <= v0 else brentq(lambda a: _focus_vergence(a, nm, vitreous_mm) - target,
+                                               0.0, max_d, xtol=1e-12, rtol=1e-14)
+    else:
+        acc = _check_accommodation(0.0 if accommodation_d is None else accommodation_d, max_d)
+
+    def rebuild(new_nm: float) -> SchematicEye:
+        return navarro_eye(pupil_mm, distance_mm, accommodation_d=acc, wavelength_nm=new_nm,
+                           vitreous_mm=vitreous_mm, max_accommodation_d=max_d, mapping=mapping)
+
+    return SchematicEye(navarro_surfaces(acc, vitreous_mm=vitreous_mm), pupil_mm=pupil_mm,
+                        distance_mm=distance_mm, wavelength_nm=nm, accommodation_d=acc, name="navarro",
+                        mapping=mapping, rebuild=rebuild)
