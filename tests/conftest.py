@@ -9,9 +9,22 @@ from vcsim.config import load_config
 
 def small_config(pinholes: int = 20, *overrides: str):
     """The iPod preset cut down to ``pinholes`` x ``pinholes`` (same optics)."""
-    k = 5
-    return load_config("ipod-touch4", [f"panel.width_px={k * pinholes}",
-                                       f"panel.height_px={k * pinholes}", *overrides])
+    return load_config("ipod-touch4", list(overrides)).cropped(pinholes)
+
+
+@pytest.fixture(scope="session")
+def renderer():
+    """Mitsuba with a working vectorised back-end, or one clear failure line (never a silent skip)."""
+    from vcsim.errors import VcsimError
+    from vcsim.render import use_variant
+    try:
+        mi = use_variant()
+    except VcsimError as exc:
+        pytest.fail(f"render tests need Mitsuba 3 with LLVM >= 17 or CUDA: {exc}", pytrace=False)
+    if mi.variant().startswith("scalar"):
+        pytest.fail("render tests need a vectorised Mitsuba variant; only scalar_rgb is usable here "
+                    "(install libllvm19)", pytrace=False)
+    return mi
 
 
 def monte_carlo_perceived(cfg, pattern, samples_per_hole: int = 2**16, seed: int = 0):

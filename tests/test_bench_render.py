@@ -9,14 +9,9 @@ import pytest
 from vcsim.bench import RENDER_CSV_COLUMNS, RENDER_OUTPUTS, samples_for_noise
 from vcsim.cli import main
 
-pytest.importorskip("mitsuba")
-
 
 @pytest.fixture(scope="module")
-def quick_bench(tmp_path_factory):
-    from vcsim.render import _llvm_ok, _cuda_ok
-    if not (_llvm_ok() or _cuda_ok()):
-        pytest.skip("no usable Dr.Jit back-end (LLVM >= 17 or CUDA)")
+def quick_bench(tmp_path_factory, renderer):
     out = tmp_path_factory.mktemp("bench") / "render"
     assert main(["bench", "render", "--quick", "--out", str(out)]) == 0
     return out, json.loads((out / "bench_render.json").read_text())

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from vcsim.cli import main
+from vcsim.config import load_config
 from vcsim.imageio import read_image, write_exr
+from vcsim.projection import LightFieldProjection
 
 SMALL = ["--set", "panel.width_px=100", "--set", "panel.height_px=80"]
 
@@ -60,7 +62,7 @@ def test_solve_resizes_only_on_request(tmp_path, capsys):
     write_exr(tmp_path / "t.exr", np.full((30, 30), 0.5))
     args = ["solve", "ipod-touch4", *SMALL, str(tmp_path / "t.exr"), "--out", str(tmp_path / "p.exr")]
     code, _, err = run(capsys, *args)
-    assert code == 2 and "--resize" in err
+    assert code == 2 and "resampling was not asked for" in err
     assert run(capsys, *args, "--resize")[0] == 0
 
 
@@ -93,7 +95,7 @@ def test_bad_patterns_get_one_line_errors(tmp_path, capsys, kind, message):
     (["info", "ipod-touch5"], "unknown preset"),
     (["info", "ipod-touch4", "--set", "eye.pupil_mm=-1"], "eye.pupil_mm"),
     (["info", "ipod-touch4", "--set", "spacer.thickness=2"], "spacer.thickness"),
-    (["solve", "ipod-touch4", "nosuchtarget.png", "--out", "x.exr"], "not found"),
+    (["solve", "ipod-touch4", "nosuchtarget.png", "--out", "x.exr"], "nor an image file"),
 ])
 def test_bad_configs_get_one_line_errors(capsys, argv, message):
     code, _, err = run(capsys, *argv)
@@ -127,13 +129,13 @@ def test_bench_solve_prints_side_by_side_rows(capsys):
     rows = json.loads(out)
     assert code == 0
     assert [r["pipeline"] for r in rows] == ["seed", "analytic_lbfgsb", "fast", "fast_to_seed_psnr"]
-    for r in rows:
-        assert {"pinholes", "build_s", "solve_s", "total_s", "psnr_db"} <= set(r)
-        assert r["total_s"] == pytest.approx(r["build_s"] + r["solve_s"])
+    psnr = {r["pipeline"]: r["psnr_db"] for r in rows}
+    assert psnr["fast_to_seed_psnr"] >= psnr["seed"] - 0.01     # stopped at (not below) the seed's PSNR
+    assert psnr["fast"] >= psnr["fast_to_seed_psnr"]            # run to convergence, it goes further
 
 
 def test_bench_operator_prints_medians_and_ratios(capsys):
     code, out, _ = run(capsys, "bench", "operator", "ipod-touch4", *SMALL, "--repeats", "1", "--json")
     (row,) = json.loads(out)
-    assert code == 0 and row["nnz"] > 0
-    assert row["apply_speedup"] == pytest.approx(row["scipy_apply_s"] / row["apply_s"])
+    assert code == 0
+    assert row["nnz"] == LightFieldProjection(load_config("ipod-touch4", SMALL[1::2])).matrix.nnz

@@ -108,3 +108,16 @@ def test_missing_section_is_refused():
     del data["spacer"]
     with pytest.raises(VcsimError, match=r"\[spacer\]"):
         from_dict(data)
+
+
+def test_cropped_keeps_the_optics_and_cuts_the_panel_to_whole_pinholes():
+    ipod = load_config("ipod-touch4", ["eye.offset_x_mm=3"])
+    crop = ipod.cropped(24, 16)
+    assert (crop.lightfield_width, crop.lightfield_height) == (24, 16)
+    assert (crop.panel.width_px, crop.panel.height_px) == (120, 80)                   # k = 5
+    assert (crop.mask, crop.spacer, crop.eye, crop.panel.pitch_mm, crop.name) == \
+        (ipod.mask, ipod.spacer, ipod.eye, ipod.panel.pitch_mm, ipod.name)
+    assert crop.cropped(10) == ipod.cropped(10, 10) == load_config("ipod-touch4", [
+        "eye.offset_x_mm=3", "panel.width_px=50", "panel.height_px=50"])             # square by default
+    with pytest.raises(VcsimError, match="panel.width_px must be >= 1"):
+        ipod.cropped(0)

@@ -94,7 +94,8 @@ def test_depth_range_stacking_widens_the_range(figures):
 
 def test_figure_command_refuses_to_overwrite_and_names_unknown_figures(figures, capsys):
     out, _ = figures
+    # the fixture wrote through the library, which leaves no stamp: the folder is not vcsim's to change
     assert main(["figure", "conditioning", "--out", str(out), "--quick", "--scheduler", "inline"]) == 2
-    assert "exists (use --force to overwrite)" in capsys.readouterr().err
+    assert "holds files vcsim did not write" in capsys.readouterr().err
     assert main(["figure", "nonsense", "--out", str(out)]) == 2
     assert "unknown figure" in capsys.readouterr().err

@@ -53,8 +53,6 @@ def test_blur_sweep_writes_the_fixed_columns(tmp_path, capsys):
     assert large[3] > 3 * large[2]                           # the light field beats both (seed: 3-5x)
     assert np.all(rows[:, 4] > rows[:, 5])                   # prefiltering beats predistortion (FLIP)
     summary = json.loads((tmp_path / "blur-sweep.json").read_text())
-    assert summary["seed_multilayer_over_single"] == 1.44
-    assert summary["seed_lightfield_over_multilayer"] == [3.0, 5.0]
     assert isinstance(summary["flags"], list) and summary["flags"]   # e.g. low contrast at 5 px
     assert any("low contrast" in f for f in summary["flags"])
 

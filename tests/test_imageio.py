@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from vcsim.errors import VcsimError
-from vcsim.imageio import (check_radiance, linear_to_srgb, read_image, srgb_to_linear, write_exr,
-                           write_png)
+from vcsim.imageio import check_radiance, linear_to_srgb, read_image, srgb_to_linear, write_exr, write_png
+from vcsim.outputs import claim_files
 
 
 def test_exr_round_trip_is_exact_in_float32(tmp_path, rng):
@@ -21,12 +21,16 @@ def test_png_is_srgb_encoded_and_decoded(tmp_path, rng):
     np.testing.assert_allclose(srgb_to_linear(linear_to_srgb(image)), image, atol=1e-12)
 
 
-def test_nothing_is_overwritten_without_force(tmp_path):
+def test_writes_are_atomic_and_claims_refuse_overwrites(tmp_path):
+    """A write goes to a temporary sibling renamed into place; claiming refuses an existing file
+    without force, and with force only a regular file."""
     path = write_exr(tmp_path / "a.exr", np.zeros((2, 2)))
     with pytest.raises(VcsimError, match="--force"):
-        write_exr(path, np.ones((2, 2)))
-    write_exr(path, np.ones((2, 2)), force=True)
+        claim_files([path], force=False)
+    claim_files([path], force=True)
+    write_exr(path, np.ones((2, 2)))
     assert read_image(path).max() == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr"]      # no temporary left
 
 
 def test_bad_images_are_refused(tmp_path):

@@ -5,10 +5,17 @@ import pytest
 
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
-from vcsim.figures.blur_sweep import focus_for_kernel
 from vcsim.metrics import michelson_contrast
-from vcsim.solvers.multilayer import (PARTITIONS, envelope, layer_mtf, layer_stack, prefilter_layers,
-                                      search_separation, solve_multilayer)
+from vcsim.optics import focus_for_blur
+from vcsim.solvers.multilayer import (
+    PARTITIONS,
+    envelope,
+    layer_mtf,
+    layer_stack,
+    prefilter_layers,
+    search_separation,
+    solve_multilayer,
+)
 from vcsim.solvers.singlelayer import blur_diameter_px, prefilter
 from vcsim.targets import make_target
 
@@ -16,8 +23,8 @@ SEED_GAIN = 1.44            # the seed: two layers give ~ +44 % contrast over on
 
 
 def small(kernel_px=None):
-    cfg = load_config("ipod-touch4", ["panel.width_px=320", "panel.height_px=240"])
-    return cfg if kernel_px is None else cfg.replace("eye", focus_mm=focus_for_kernel(cfg, kernel_px))
+    cfg = load_config("ipod-touch4").cropped(64, 48)
+    return cfg if kernel_px is None else cfg.replace("eye", focus_mm=focus_for_blur(cfg, kernel_px))
 
 
 def interior(shape, margin=8):

@@ -2,13 +2,12 @@
 
 import numpy as np
 import pytest
-
 from conftest import small_config
+
 from vcsim.errors import VcsimError
 from vcsim.metrics import psnr_db
 from vcsim.optics import refracted_offset
-from vcsim.projection import LightFieldProjection
-from vcsim.report import judged_cells
+from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.solvers import uncorrected_pattern
 from vcsim.solvers.predistortion import _inverse_refracted_offset, predistort, seen_cell, solve_predistortion
 from vcsim.targets import make_target

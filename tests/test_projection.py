@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import monte_carlo_perceived, small_config
+
 from vcsim.optics import refracted_offset
 from vcsim.projection import LightFieldProjection, Quadrature
 from vcsim.raysampled import sampled_projection

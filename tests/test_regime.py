@@ -4,15 +4,14 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import small_config
+
 from vcsim.cli import main
 from vcsim.config import load_config
 from vcsim.optics import view_spacing_mm, viewing_zone_mm, views_in_pupil
 from vcsim.projection import LightFieldProjection
 from vcsim.regime import misalignment_flags, regime_flags
-from vcsim.report import evaluate
-from vcsim.solvers import solve
+from vcsim.solvers import solve, uncorrected_pattern
 from vcsim.targets import make_target
 
 
@@ -62,18 +61,18 @@ REGIMES = {
 
 
 @pytest.mark.parametrize("regime", list(REGIMES))
-def test_light_field_solves_stay_in_range_where_they_are_ill_posed(regime):
+def test_light_field_solves_do_not_diverge_where_they_are_ill_posed(regime):
     cfg = small_config(20, *REGIMES[regime])
     P = LightFieldProjection(cfg)
     target = make_target("siemens", 20, 20)
     result = solve(P, target, bias=0.1)
-    report, shown = evaluate(P, result, target)
-    assert np.all(np.isfinite(result.pattern)) and result.pattern.min() >= 0 and result.pattern.max() <= 1
-    assert np.all(np.isfinite(result.perceived))
-    assert result.perceived.min() >= 0 and result.perceived.max() <= 1 + 1e-5
-    assert np.isfinite(report["psnr_db"]) and np.isfinite(report["objective"])
-    assert report["flags"] == regime_flags(cfg) and report["flags"]
-    assert {"objective", "psnr_db", "contrast", "ssim", "iterations", "seconds", "uncorrected"} <= set(report)
+    start = uncorrected_pattern(target, cfg.mask.pixels_per_pinhole)
+    assert np.all(np.isfinite(result.pattern))
+    # ill-posed or not, the solve never ends worse than where it started, and reports its true objective
+    assert result.objective <= float(np.mean((P.apply(start) - result.goal) ** 2))
+    assert result.objective == pytest.approx(float(np.mean((P.apply(result.pattern) - result.goal) ** 2)),
+                                             rel=1e-4)
+    assert regime_flags(cfg)
 
 
 def test_a_misaligned_eye_sees_a_finite_in_range_image_and_is_flagged():

@@ -8,7 +8,7 @@ import pytest
 
 from vcsim.cli import main
 from vcsim.imageio import read_image, write_exr
-from vcsim.regress import CASES, case_config, load_reference, mask_shifted, prove
+from vcsim.regress import CASES, case_config, load_reference, mask_shifted, prove, run_regression
 
 REFS = Path(__file__).parent.parent / "validation" / "refs"
 
@@ -47,7 +47,7 @@ def test_cli_passes_and_writes_diagnostics_on_failure(tmp_path, capsys):
     assert "pass" in capsys.readouterr().out
     broken = tmp_path / "refs"
     shutil.copytree(REFS / name, broken / name)
-    write_exr(broken / name / "reference.exr", 1.05 * read_image(REFS / name / "reference.exr"), force=True)
+    write_exr(broken / name / "reference.exr", 1.05 * read_image(REFS / name / "reference.exr"))
     assert main(["regress", name, "--refs", str(broken), "--out", str(tmp_path / "out")]) == 2
     assert "image regression failed" in capsys.readouterr().err
     for label in ("image", "reference", "error", "p_value"):
@@ -57,3 +57,21 @@ def test_cli_passes_and_writes_diagnostics_on_failure(tmp_path, capsys):
 def test_cli_refuses_a_missing_reference_folder(tmp_path, capsys):
     assert main(["regress", "--refs", str(tmp_path / "nowhere")]) == 2
     assert "no reference folder" in capsys.readouterr().err
+
+
+def test_junit_has_one_case_per_regression_case_and_marks_the_failing_one(tmp_path):
+    import xml.etree.ElementTree as ET
+    broken = tmp_path / "refs"
+    for name in ("ipod-crop-air", "ipod-crop-acrylic-offaxis"):
+        shutil.copytree(REFS / name, broken / name)
+    name = "ipod-crop-acrylic-offaxis"
+    write_exr(broken / name / "reference.exr", 1.02 * read_image(REFS / name / "reference.exr"))
+    junit = tmp_path / "regress.xml"
+    results = run_regression(broken, tmp_path / "out", names=["ipod-crop-air", name], progress=False, junit=junit)
+    suite = ET.parse(junit).getroot().find("testsuite")
+    cases = {c.get("name"): c for c in suite.iter("testcase")}
+    assert (suite.get("tests"), suite.get("failures")) == ("2", "1") and set(cases) == set(results)
+    assert cases["ipod-crop-air"].find("failure") is None and results["ipod-crop-air"]["passed"]
+    failure = cases[name].find("failure")
+    assert failure is not None and not results[name]["passed"] and "global z" in failure.get("message")
+    assert str(tmp_path / "out" / name) in failure.text

@@ -7,11 +7,20 @@ import pytest
 
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
+from vcsim.imageio import read_image
 from vcsim.projection import LightFieldProjection
 from vcsim.render import use_variant
 from vcsim.render.holes import render_through_holes
 from vcsim.render.photo import render_photograph
-from vcsim.render.scene import fresnel_transmission, panel_texture, round_mask_mesh, scene_xml
+from vcsim.render.scene import (
+    CHECKED_IN_SCENES,
+    checked_in_config,
+    default_texture,
+    fresnel_transmission,
+    panel_texture,
+    round_mask_mesh,
+    scene_xml,
+)
 from vcsim.validate import conventional_config, render_perceived
 
 SCENES = Path(__file__).parent.parent / "scenes"
@@ -120,7 +129,32 @@ def test_fresnel_transmission_of_acrylic():
                                              ("tablet-300ppi", [])])
 def test_checked_in_scenes_are_what_the_generator_writes(name, overrides):
     preset = name.removesuffix("-acrylic")
-    assert (SCENES / f"{name}.xml").read_text() == scene_xml(load_config(preset, overrides))
+    cfg = load_config(preset, overrides)
+    assert checked_in_config(name) == cfg
+    assert (SCENES / f"{name}.xml").read_text() == scene_xml(cfg, pattern=f"{name}.pattern.exr")
+    # its default texture: the uncorrected camera target, one texel per pinhole
+    assert np.array_equal(read_image(SCENES / f"{name}.pattern.exr"), default_texture(cfg))
+    assert default_texture(cfg).shape == (cfg.lightfield_height, cfg.lightfield_width)
+
+
+@pytest.mark.parametrize("name", list(CHECKED_IN_SCENES))
+def test_a_checked_in_scene_renders_out_of_the_box(name):
+    """Loaded as plain Mitsuba would (no ``pattern`` given): the default texture is there and shows
+    the uncorrected camera image, at the analytic brightness and where the model puts it."""
+    from vcsim.render.photo import film_to_perceived
+    from vcsim.render.scene import exposure, film_for
+    from vcsim.solvers import uncorrected_pattern
+    mi = use_variant()
+    cfg = checked_in_config(name)
+    film = np.array(mi.render(mi.load_file(str(SCENES / f"{name}.xml"), spp=8)), dtype=np.float64)
+    rendered = film_to_perceived(cfg, film_for(cfg), film, exposure(cfg)).mean(axis=-1)
+    P = LightFieldProjection(cfg)
+    predicted = P.apply(uncorrected_pattern(default_texture(cfg), cfg.mask.pixels_per_pinhole))
+    mask = P.interior()
+    assert rendered[mask].mean() == pytest.approx(predicted[mask].mean(), rel=0.03)
+    h, w = (n // 8 * 8 for n in rendered.shape)                      # 8 x 8-cell blocks: ~170 rays each
+    blocks = [a[:h, :w].reshape(h // 8, 8, w // 8, 8).mean(axis=(1, 3)) for a in (rendered, predicted)]
+    assert np.corrcoef(blocks[0].ravel(), blocks[1].ravel())[0, 1] > 0.97
 
 
 def test_a_checked_in_scene_renders_in_plain_mitsuba(tmp_path):

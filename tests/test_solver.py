@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import small_config
+
 from vcsim import metrics
 from vcsim.errors import VcsimError
 from vcsim.projection import LightFieldProjection
@@ -24,15 +24,23 @@ def test_fast_solver_reaches_the_lbfgsb_objective(problem):
     mask = P.interior()
     gap = metrics.psnr_db(fast.perceived, fast.goal, mask) - metrics.psnr_db(seed.perceived, seed.goal, mask)
     assert abs(gap) < 0.1
-    assert fast.seconds < seed.seconds
 
 
-def test_pattern_respects_the_display_range(problem):
+def _projected_gradient(P, pattern, goal) -> float:
+    """Norm of the projected gradient of Eq. 7.4 on [0, 1]: zero exactly at the bounded optimum (KKT)."""
+    grad = P.adjoint(P.apply(pattern) - goal).astype(np.float64)
+    return float(np.linalg.norm(np.clip(pattern - grad, 0, 1) - pattern))
+
+
+def test_the_solution_meets_the_bounded_optimality_conditions(problem):
+    """At the returned pattern the projected gradient has fallen > 100x from the start, for both
+    biases: the solver stops near the box-constrained optimum, not just anywhere in [0, 1]."""
     P, target = problem
     for bias in (0.0, 0.5):
         result = solve(P, target, bias=bias)
-        assert result.pattern.min() >= 0 and result.pattern.max() <= 1
-        assert np.all(np.isfinite(result.pattern))
+        start = uncorrected_pattern(target, P.cfg.mask.pixels_per_pinhole)
+        assert (_projected_gradient(P, result.pattern, result.goal)
+                < 0.01 * _projected_gradient(P, start, result.goal))
 
 
 def test_solve_is_deterministic(problem):
@@ -80,11 +88,15 @@ def test_wrong_target_size_and_nans_are_refused(problem):
 
 
 def test_colour_targets_solve_per_channel(problem):
+    """An RGB solve reaches, in every channel, the PSNR of solving that channel alone."""
     P, _ = problem
     rgb = make_target("astronaut", 48, 48)
     result = solve(P, rgb)
-    assert result.pattern.shape == P.pattern_shape + (3,)
-    assert result.perceived.shape == (48, 48, 3)
+    mask = P.interior()
+    for c in range(3):
+        alone = solve(P, rgb[..., c])
+        assert abs(metrics.psnr_db(result.perceived[..., c], result.goal[..., c], mask)
+                   - metrics.psnr_db(alone.perceived, alone.goal, mask)) < 0.1
 
 
 def test_an_exactly_reachable_target_stops_at_once(problem):

@@ -2,16 +2,14 @@
 
 import numpy as np
 import pytest
-
 from conftest import small_config
+
 from vcsim import metrics
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
 from vcsim.optics import view_spacing_mm, viewing_zone_mm
-from vcsim.projection import LightFieldProjection
-from vcsim.report import judged_cells
-from vcsim.solvers import (StackedProjection, distance_configs, offset_configs, scaled_target, solve,
-                           solve_stacked)
+from vcsim.projection import LightFieldProjection, judged_cells
+from vcsim.solvers import StackedProjection, distance_configs, offset_configs, scaled_target, solve, solve_stacked
 from vcsim.targets import make_target
 
 

@@ -2,6 +2,7 @@
 external scheduler (``vcsim figure --scheduler ADDRESS``)."""
 
 import os
+import subprocess
 import sys
 import time
 
@@ -62,3 +63,47 @@ def test_external_scheduler_via_the_command_line_matches_inline(inline_figures, 
     assert code == 0, capsys.readouterr().err
     assert "wrote" in capsys.readouterr().out
     assert (tmp_path / "conditioning.csv").read_bytes() == (inline_figures / "conditioning.csv").read_bytes()
+
+
+# One solve in a fresh process: the operator split into ``blocks`` row blocks on as many threads,
+# and BLAS / OpenMP limited to ``blocks`` threads by the environment (as a Dask worker is, to 1).
+_SOLVE = """
+import hashlib, sys
+from concurrent.futures import ThreadPoolExecutor
+import vcsim.projection as projection
+from vcsim.config import load_config
+from vcsim.solvers import solve
+from vcsim.targets import make_target
+blocks = int(sys.argv[1])
+projection._THREADS, projection._POOL = blocks, ThreadPoolExecutor(blocks) if blocks > 1 else None
+P = projection.LightFieldProjection(load_config("tablet-300ppi").cropped(24))
+result = solve(P, make_target("camera", 24, 24), bias=0.2)
+print(len(P._blocks), hashlib.sha256(P.matrix.data.tobytes()).hexdigest(),
+      hashlib.sha256(result.pattern.tobytes()).hexdigest())
+"""
+
+
+def _avx2() -> bool:
+    try:
+        with open("/proc/cpuinfo") as cpuinfo:
+            flags = next(line for line in cpuinfo if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return False
+    return {"avx2", "fma"} <= set(flags)
+
+
+def _solve_on(threads: int) -> list[str]:
+    env = {**os.environ, **{v: str(threads) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                                      "MKL_NUM_THREADS")}}
+    if _avx2():     # OpenBLAS's AVX2 kernels, whose float32 GEMM rounds differently on 1 and 2 threads
+        env["OPENBLAS_CORETYPE"] = "Haswell"
+    done = subprocess.run([sys.executable, "-c", _SOLVE, str(threads)], env=env, capture_output=True,
+                          text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.split()
+
+
+def test_a_solve_is_bit_identical_on_one_and_on_two_threads():
+    one, two = _solve_on(1), _solve_on(2)
+    assert (one[0], two[0]) == ("1", "2")                     # the operator really ran in 1 and in 2 blocks
+    assert one[1:] == two[1:]                                 # the same matrix and pattern, bit for bit

@@ -17,13 +17,16 @@ timed ``repeats`` times and their medians are reported.
 from __future__ import annotations
 
 import math
+import os
 import statistics
 import time
+from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
-from vcsim.config import load_config
-from vcsim.projection import LightFieldProjection
+from vcsim.config import DisplayConfig, apply_overrides, from_dict, load_config
+from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.raysampled import sampled_projection
 from vcsim.solvers.lightfield import scaled_target, solve_fast, solve_lbfgsb
 from vcsim.targets import make_target
@@ -40,46 +43,56 @@ def bench_solve(config: str = "ipod-touch4", overrides=(), sizes=(64, 128, 256),
     """Rows of {pinholes, pipeline, build_s, solve_s, total_s, ratio, psnr_db, iterations}."""
     rows = []
     for n in sizes:
-        k = load_config(config, list(overrides)).mask.pixels_per_pinhole
-        cfg = load_config(config, list(overrides) + [f"panel.width_px={k * n}", f"panel.height_px={k * n}"])
-        goal = scaled_target(make_target(target, n, n), 0.0)
-        P = LightFieldProjection(cfg)
-
-        def row(pipeline, build_s, solve_s, result):
-            mse = float(np.mean((P.apply(result.pattern) - goal) ** 2))
-            return {"pinholes": n, "pipeline": pipeline, "build_s": build_s, "solve_s": solve_s,
-                    "total_s": build_s + solve_s, "psnr_db": -10 * math.log10(mse),
-                    "iterations": result.iterations}
-
-        def fast_pipeline(name, **options):
-            runs = []
-            for _ in range(max(1, repeats)):
-                fresh, build = _timed(lambda: LightFieldProjection(cfg))
-                runs.append((build, solve_fast(fresh, goal, **options)))
-            return row(name, statistics.median(b for b, _ in runs),
-                       statistics.median(r.seconds for _, r in runs), runs[-1][1])
-
-        seed_matrix, seed_build = _timed(lambda: sampled_projection(cfg, progress=progress))
-        seed_result = solve_lbfgsb(P, goal, matrix=seed_matrix, progress=progress)
-        seed = row("seed", seed_build, seed_result.seconds, seed_result)
-        explicit, build = _timed(lambda: LightFieldProjection(cfg).sparse())
-        analytic_result = solve_lbfgsb(P, goal, matrix=explicit, progress=progress)
-        analytic = row("analytic_lbfgsb", build, analytic_result.seconds, analytic_result)
-        fast = fast_pipeline("fast")
-        equal = fast_pipeline("fast_to_seed_psnr", stop_objective=10 ** (-seed["psnr_db"] / 10))
-        for r in (seed, analytic, fast, equal):
-            r["ratio"] = seed["total_s"] / r["total_s"]
-            rows.append(r)
+        rows += _bench_solve_size(load_config(config, list(overrides)).cropped(n), target, repeats, progress)
     return rows
 
 
+def _bench_solve_size(cfg, target: str, repeats: int, progress: bool) -> list[dict]:
+    """The four pipelines of :func:`bench_solve` on one (square) display."""
+    n = cfg.lightfield_width
+    goal = scaled_target(make_target(target, n, n), 0.0)
+    P = LightFieldProjection(cfg)
+
+    def row(pipeline, build_s, solve_s, result):
+        mse = float(np.mean((P.apply(result.pattern) - goal) ** 2))
+        return {"pinholes": n, "pipeline": pipeline, "build_s": build_s, "solve_s": solve_s,
+                "total_s": build_s + solve_s, "psnr_db": -10 * math.log10(mse),
+                "iterations": result.iterations}
+
+    def fast_pipeline(name, **options):
+        runs = []
+        for _ in range(max(1, repeats)):
+            fresh, build = _timed(lambda: LightFieldProjection(cfg))
+            runs.append((build, solve_fast(fresh, goal, **options)))
+        return row(name, statistics.median(b for b, _ in runs),
+                   statistics.median(r.seconds for _, r in runs), runs[-1][1])
+
+    seed_matrix, seed_build = _timed(lambda: sampled_projection(cfg, progress=progress))
+    seed_result = solve_lbfgsb(P, goal, matrix=seed_matrix, progress=progress)
+    seed = row("seed", seed_build, seed_result.seconds, seed_result)
+    explicit, build = _timed(lambda: LightFieldProjection(cfg).sparse())
+    analytic_result = solve_lbfgsb(P, goal, matrix=explicit, progress=progress)
+    analytic = row("analytic_lbfgsb", build, analytic_result.seconds, analytic_result)
+    fast = fast_pipeline("fast")
+    equal = fast_pipeline("fast_to_seed_psnr", stop_objective=10 ** (-seed["psnr_db"] / 10))
+    for r in (seed, analytic, fast, equal):
+        r["ratio"] = seed["total_s"] / r["total_s"]
+    return [seed, analytic, fast, equal]
+
+
 def format_table(rows: list[dict]) -> str:
-    head = f"{'pinholes':>9} {'pipeline':<19}{'build s':>9}{'solve s':>9}{'total s':>9}{'x seed':>9}{'PSNR dB':>9}{'iters':>7}"
+    head = (f"{'pinholes':>9} {'pipeline':<19}{'build s':>9}{'solve s':>9}{'total s':>9}{'x seed':>9}"
+            f"{'PSNR dB':>9}{'iters':>7}")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(f"{r['pinholes']:>7}^2 {r['pipeline']:<19}{r['build_s']:>9.3f}{r['solve_s']:>9.3f}"
                      f"{r['total_s']:>9.3f}{r['ratio']:>9.1f}{r['psnr_db']:>9.3f}{r['iterations']:>7}")
     return "\n".join(lines)
+
+
+def _predict(cfg, pattern):
+    """The analytic perceived image of ``pattern``, operator build included (what a model costs)."""
+    return LightFieldProjection(cfg).apply(pattern)
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -92,26 +105,26 @@ def bench_operator(configs=("ipod-touch4", "tablet-300ppi"), overrides=(), repea
     Rows: {config, pinholes, nnz, build_s, apply_s, adjoint_s, scipy_apply_s, scipy_adjoint_s,
     apply_speedup, adjoint_speedup}; one grey channel.
     """
-    import numpy as np
-    rows = []
-    for name in configs:
-        cfg = load_config(name, list(overrides))
-        build = _median_time(lambda: LightFieldProjection(cfg), max(1, repeats // 2))
-        P = LightFieldProjection(cfg)
-        x = np.random.default_rng(0).random(P.pattern_shape).astype(np.float32)
-        y = P.apply(x)
-        A = P.sparse()
-        At = A.T.tocsr()
-        row = {"config": name, "pinholes": f"{cfg.lightfield_width}x{cfg.lightfield_height}",
-               "nnz": int(P.matrix.nnz), "build_s": build,
-               "apply_s": _median_time(lambda: P.apply(x), repeats),
-               "adjoint_s": _median_time(lambda: P.adjoint(y), repeats),
-               "scipy_apply_s": _median_time(lambda: A @ x.ravel().astype(np.float64), repeats),
-               "scipy_adjoint_s": _median_time(lambda: At @ y.ravel().astype(np.float64), repeats)}
-        row["apply_speedup"] = row["scipy_apply_s"] / row["apply_s"]
-        row["adjoint_speedup"] = row["scipy_adjoint_s"] / row["adjoint_s"]
-        rows.append(row)
-    return rows
+    return [_operator_row(name, load_config(name, list(overrides)), repeats) for name in configs]
+
+
+def _operator_row(name: str, cfg, repeats: int) -> dict:
+    """One row of :func:`bench_operator`."""
+    build = _median_time(lambda: LightFieldProjection(cfg), max(1, repeats // 2))
+    P = LightFieldProjection(cfg)
+    x = np.random.default_rng(0).random(P.pattern_shape).astype(np.float32)
+    y = P.apply(x)
+    A = P.sparse()
+    At = A.T.tocsr()
+    row = {"config": name, "pinholes": f"{cfg.lightfield_width}x{cfg.lightfield_height}",
+           "nnz": int(P.matrix.nnz), "build_s": build,
+           "apply_s": _median_time(lambda: P.apply(x), repeats),
+           "adjoint_s": _median_time(lambda: P.adjoint(y), repeats),
+           "scipy_apply_s": _median_time(lambda: A @ x.ravel().astype(np.float64), repeats),
+           "scipy_adjoint_s": _median_time(lambda: At @ y.ravel().astype(np.float64), repeats)}
+    row["apply_speedup"] = row["scipy_apply_s"] / row["apply_s"]
+    row["adjoint_speedup"] = row["scipy_adjoint_s"] / row["adjoint_s"]
+    return row
 
 
 def format_operator_table(rows: list[dict]) -> str:
@@ -151,8 +164,8 @@ def format_operator_table(rows: list[dict]) -> str:
 
 RENDER_PRESET = "ipod-touch4"
 RENDER_BASE = ("spacer.index=1.49",)                           # the prototype's acrylic spacer
-RENDER_CROP = ("panel.width_px=320", "panel.height_px=240")    # 64 x 48 pinholes
-RENDER_QUICK_CROP = ("panel.width_px=100", "panel.height_px=80")   # 20 x 16 pinholes
+RENDER_CROP = (64, 48)                   # pinholes (w, h) of the bench display: 320 x 240 px at k = 5
+RENDER_QUICK_CROP = (20, 16)             # the same with --quick (100 x 80 px at k = 5)
 IDEAL_PINHOLE_MM = 1e-3
 NOISE_AIM = 0.02
 RENDER_PLAN = {   # film: samples per film pixel; holes: rays per cell; reference: holes rays per cell
@@ -164,15 +177,22 @@ RENDER_CSV_COLUMNS = ("kind", "name", "pattern", "pinholes", "samples", "rays_pe
 RENDER_OUTPUTS = ("bench_render.png", "noise_vs_samples.png", "bench_render.csv", "bench_render.json")
 
 
+def _cropped(source: str, base: list[str], pinholes: tuple[int, int], user: list[str]):
+    """``source`` with the ``base`` overrides, cut to ``pinholes`` (w, h), then the user's overrides
+    on top (so a user's ``--set panel.width_px=...`` still sizes the bench display)."""
+    cfg = load_config(source, base).cropped(*pinholes)
+    return from_dict(apply_overrides(cfg.to_dict(), user), cfg.name)
+
+
 def _render_configs(config, overrides, quick: bool):
     """(config name, bench config, full-size config) for ``bench render`` (see the comment above)."""
     user = list(overrides)
     if config is None:
         base = list(RENDER_BASE)
-        crop = list(RENDER_QUICK_CROP if quick else RENDER_CROP)
-        return RENDER_PRESET, load_config(RENDER_PRESET, base + crop + user), load_config(RENDER_PRESET, base + user)
+        crop = RENDER_QUICK_CROP if quick else RENDER_CROP
+        return RENDER_PRESET, _cropped(RENDER_PRESET, base, crop, user), load_config(RENDER_PRESET, base + user)
     full = load_config(config, user)
-    cfg = load_config(config, list(RENDER_QUICK_CROP) + user) if quick else full
+    cfg = _cropped(config, [], RENDER_QUICK_CROP, user) if quick else full
     return config, cfg, full
 
 
@@ -208,22 +228,63 @@ def _seconds_fit(samples, seconds) -> tuple[float, float]:
     return max(float(a), 0.0), float(b)
 
 
+@dataclass
+class _RenderBench:
+    """What every phase of :func:`bench_render` shares: the display, the estimators' settings, the
+    judged cells, the progress bar and the rows collected so far."""
+
+    cfg: DisplayConfig
+    passes: int
+    film_px_per_cell: int
+    variant: str | None
+    mask: np.ndarray
+    bar: object
+    rows: list = field(default_factory=list)
+
+    @property
+    def pinholes(self) -> str:
+        return f"{self.cfg.lightfield_width}x{self.cfg.lightfield_height}"
+
+    def render(self, estimator, cfg, pattern, samples, seed):
+        from vcsim.render import render_perceived
+        return render_perceived(cfg, pattern, estimator=estimator, samples=samples, seed=seed, passes=self.passes,
+                                film_px_per_cell=self.film_px_per_cell, variant=self.variant, progress=False)
+
+    def warm_up(self, estimator, cfg, samples):
+        """Dr.Jit compiles a kernel per per-pass sample count (a literal in it): compile it untimed on
+        a 2-pass render with the same per-pass samples, so every timing is render time."""
+        from vcsim.render.holes import rays_per_hole, render_through_holes
+        from vcsim.render.photo import render_photograph
+        ones = np.ones((cfg.panel.height_px, cfg.panel.width_px), np.float32)
+        if estimator == "film":
+            render_photograph(cfg, ones, spp=2 * (samples // self.passes), seed=10_000, passes=2,
+                              film_px_per_cell=self.film_px_per_cell, variant=self.variant, progress=False)
+        else:
+            render_through_holes(cfg, ones, rays_per_cell=2 * rays_per_hole(samples, self.passes), seed=10_000,
+                                 passes=2, variant=self.variant, progress=False)
+
+
 def bench_render(config: str | None = None, overrides=(), *, quick: bool = False, seed: int = 0,
                  passes: int = 8, film_px_per_cell: int = 3, film_probe_spp: int = 512,
                  variant: str | None = None, target: str = "camera", progress: bool = True) -> dict:
     """Noise vs samples and seconds of both render estimators and the model variants' errors.
 
-    Returns {config, hardware, bench, rows, fits, reference, models, aim, ...}; ``rows`` are flat
+    Parameters
+    ----------
+    config, overrides : the display (default: the acrylic iPod crop, see the comment above).
+    quick : a 20x16-pinhole crop and few sample counts, no full-size renders.
+    seed, passes, film_px_per_cell, variant : render settings (passes >= 2, for the variance).
+    film_probe_spp : most spp of the full-size photograph timed for the 2% aim (more: scaled linearly).
+    target : the built-in target whose prefiltered pattern is rendered.
+
+    Returns
+    -------
+    dict: {config, hardware, bench, rows, fits, reference, models, aim, ...}; ``rows`` are flat
     records with :data:`RENDER_CSV_COLUMNS`. See the comment above for what is measured.
     """
-    import os
-
     from vcsim.errors import VcsimError
     from vcsim.progress import progress_bar
-    from vcsim.render.holes import rays_per_hole, render_through_holes
-    from vcsim.render.photo import render_photograph
     from vcsim.solvers import solve
-    from vcsim.validate import render_perceived
 
     if passes < 2:
         raise VcsimError(f"at least 2 passes are needed for the variance estimate (got {passes})")
@@ -232,88 +293,111 @@ def bench_render(config: str | None = None, overrides=(), *, quick: bool = False
     name, cfg, full = _render_configs(config, overrides, quick)
     plan = RENDER_PLAN[quick]
     P = LightFieldProjection(cfg)
-    mask = P.interior()
-    if not mask.any():
-        raise VcsimError(f"the bench display ({cfg.lightfield_width}x{cfg.lightfield_height} pinholes) has no "
-                         f"interior cells (farther than the blur radius from the edge): use a larger panel")
-    white = np.ones(P.pattern_shape, dtype=np.float32)
+    mask = judged_cells(P)
     solved = solve(P, make_target(target, cfg.lightfield_width, cfg.lightfield_height))
     pattern = np.clip(solved.pattern, 0.0, 1.0).astype(np.float32)
-    pinholes = f"{cfg.lightfield_width}x{cfg.lightfield_height}"
-    cells_per_film_px = film_px_per_cell ** 2
-
-    def render(estimator, cfg_, pattern_, samples, seed_):
-        return render_perceived(cfg_, pattern_, estimator=estimator, samples=samples, seed=seed_, passes=passes,
-                                film_px_per_cell=film_px_per_cell, variant=variant, progress=False)
-
-    def warm_up(estimator, cfg_, samples):
-        # Dr.Jit compiles a kernel per per-pass sample count (a literal in it): compile it untimed
-        # on a 2-pass render with the same per-pass samples, so every timing below is render time.
-        ones = np.ones((cfg_.panel.height_px, cfg_.panel.width_px), np.float32)
-        if estimator == "film":
-            render_photograph(cfg_, ones, spp=2 * (samples // passes), seed=10_000, passes=2,
-                              film_px_per_cell=film_px_per_cell, variant=variant, progress=False)
-        else:
-            render_through_holes(cfg_, ones, rays_per_cell=2 * rays_per_hole(samples, passes), seed=10_000,
-                                 passes=2, variant=variant, progress=False)
-
     steps = len(plan["film"]) * 2 + len(plan["holes"]) * 2 + 1 + (0 if quick else 2)
-    bar = progress_bar(steps, "bench render", enabled=progress)
+    bench = _RenderBench(cfg, passes, film_px_per_cell, variant, mask, progress_bar(steps, "bench render",
+                                                                                    enabled=progress))
+    ref = _reference_phase(bench, pattern, plan["reference"], seed)
+    sweeps = _estimator_phase(bench, pattern, plan, ref, seed)
+    models = _model_phase(bench, pattern, ref)
+    fits, aim = _aim_phase(bench, full, sweeps, quick, film_probe_spp, seed)
+    bench.bar.close()
+    film_px = [x * film_px_per_cell for x in fits["film"]["noise_sqrt_samples"]]
+    film_px_mean = [r["noise"] / r["mean"] * film_px_per_cell * math.sqrt(r["samples"])
+                    for r in sweeps[("film", "white")]]
+    result = {
+        "config": name, "hardware": cfg.to_dict(), "full_size": full.to_dict(), "quick": quick,
+        "pinholes": bench.pinholes, "interior_cells": int(mask.sum()), "passes": passes,
+        "film_px_per_cell": film_px_per_cell, "variant": ref.variant, "cpu_count": os.cpu_count(),
+        "target": target, "solve_iterations": solved.iterations,
+        "noise_definition": "noise_rel: sqrt(median over interior cells of the per-cell variance estimate) / mean "
+                            "perceived value (white pattern); noise: sqrt(mean variance), white = 1 units",
+        "rows": bench.rows, "fits": fits,
+        "film_pixel_noise_sqrt_spp": {"measured": film_px, "median": float(np.median(film_px)),
+                                      "measured_mean_variance": film_px_mean,
+                                      "median_mean_variance": float(np.median(film_px_mean)), "brief": 5.1},
+        "reference": {"rays_per_cell": ref.spp, "seconds": ref.seconds,
+                      "noise_floor": math.sqrt(float(np.mean(ref.variance[mask])))},
+        "models": models, "aim": {"noise_rel": NOISE_AIM, "seconds": 30.0, "cores": os.cpu_count(),
+                                  "estimators": aim},
+    }
+    result["equal_noise_speedups"] = equal_noise_speedups(result)
+    return result
 
-    # ---- the reference: hole sampling of the prefiltered pattern at many rays per cell ----
-    bar.set_description("bench render: reference")
-    warm_up("holes", cfg, plan["reference"])
-    ref = render("holes", cfg, pattern, plan["reference"], seed)
-    ref_var = float(np.mean(ref.variance[mask]))
-    bar.update()
-    rows = [{"kind": "reference", "name": "holes", "pattern": "prefiltered", "pinholes": pinholes,
-             "samples": ref.spp, "rays_per_cell": ref.spp, "seconds": ref.seconds,
-             "mean": float(np.mean(ref.perceived[mask])), "noise_rel": None,
-             "noise": math.sqrt(ref_var), "rms_vs_reference": 0.0, "bias_estimate": None,
-             "note": "reference: sqrt(mean variance) over interior cells is its noise floor"}]
 
-    # ---- both estimators at increasing samples, on a white and on the prefiltered pattern ----
-    sweeps = {}
+def _reference_phase(bench: _RenderBench, pattern, rays_per_cell: int, seed: int):
+    """The reference: hole sampling of the prefiltered pattern at many rays per cell."""
+    bench.bar.set_description("bench render: reference")
+    bench.warm_up("holes", bench.cfg, rays_per_cell)
+    ref = bench.render("holes", bench.cfg, pattern, rays_per_cell, seed)
+    bench.bar.update()
+    bench.rows.append({"kind": "reference", "name": "holes", "pattern": "prefiltered", "pinholes": bench.pinholes,
+                       "samples": ref.spp, "rays_per_cell": ref.spp, "seconds": ref.seconds,
+                       "mean": float(np.mean(ref.perceived[bench.mask])), "noise_rel": None,
+                       "noise": math.sqrt(float(np.mean(ref.variance[bench.mask]))), "rms_vs_reference": 0.0,
+                       "bias_estimate": None,
+                       "note": "reference: sqrt(mean variance) over interior cells is its noise floor"})
+    return ref
+
+
+def _estimator_phase(bench: _RenderBench, pattern, plan: dict, ref, seed: int) -> dict:
+    """Both estimators at increasing samples, on a white and on the prefiltered pattern."""
+    white = np.ones_like(pattern)
+    mask = bench.mask
+    sweeps: dict = {}
     for estimator in ("film", "holes"):
         for i, samples in enumerate(plan[estimator]):
-            warm_up(estimator, cfg, samples)
+            bench.warm_up(estimator, bench.cfg, samples)
             for which, image in (("white", white), ("prefiltered", pattern)):
-                bar.set_description(f"bench render: {estimator} {which} {samples}")
-                photo = render(estimator, cfg, image, samples, seed + 1 + i)
+                bench.bar.set_description(f"bench render: {estimator} {which} {samples}")
+                photo = bench.render(estimator, bench.cfg, image, samples, seed + 1 + i)
                 stats = _cell_noise(photo, mask)
                 rms = math.sqrt(float(np.mean((photo.perceived[mask] - ref.perceived[mask]) ** 2)))
-                rays = photo.spp * cells_per_film_px if estimator == "film" else photo.spp
-                row = {"kind": "estimator", "name": estimator, "pattern": which, "pinholes": pinholes,
+                rays = photo.spp * bench.film_px_per_cell ** 2 if estimator == "film" else photo.spp
+                row = {"kind": "estimator", "name": estimator, "pattern": which, "pinholes": bench.pinholes,
                        "samples": photo.spp, "rays_per_cell": rays, "seconds": photo.seconds,
-                       "mean": stats["mean"], "noise_rel": stats["noise_rel"] if which == "white" else None, "noise": stats["noise"],
+                       "mean": stats["mean"], "noise_rel": stats["noise_rel"] if which == "white" else None,
+                       "noise": stats["noise"],
                        "rms_vs_reference": rms if which == "prefiltered" else None, "bias_estimate": None,
                        "note": "samples per film pixel" if estimator == "film" else "rays per cell"}
-                rows.append(row)
+                bench.rows.append(row)
                 sweeps.setdefault((estimator, which), []).append(row)
-                bar.update()
+                bench.bar.update()
+    return sweeps
 
-    # ---- the analytic model variants against the reference ----
+
+def _model_phase(bench: _RenderBench, pattern, ref) -> list[dict]:
+    """The analytic model variants (finite/ideal pinhole, refraction/air) against the reference."""
+    cfg, mask = bench.cfg, bench.mask
+    ref_var = float(np.mean(ref.variance[mask]))
     models = []
     for size_name, size in (("finite", cfg.mask.pinhole_size_mm), ("ideal", IDEAL_PINHOLE_MM)):
         for medium, index in (("refraction", cfg.spacer.index), ("air", 1.0)):
             model = cfg.replace("mask", pinhole_size_mm=size).replace("spacer", index=index)
             runs = []
             for _ in range(3):
-                predicted, seconds = _timed(lambda: LightFieldProjection(model).apply(pattern))
+                predicted, seconds = _timed(partial(_predict, model, pattern))
                 runs.append(seconds)
             rms = math.sqrt(float(np.mean((predicted.astype(np.float64)[mask] - ref.perceived[mask]) ** 2)))
             row = {"kind": "model", "name": f"{size_name} pinhole, {medium}", "pattern": "prefiltered",
-                   "pinholes": pinholes, "samples": None, "rays_per_cell": None,
-                   "seconds": statistics.median(runs), "mean": float(np.mean(predicted[mask])), "noise_rel": None, "noise": None,
+                   "pinholes": bench.pinholes, "samples": None, "rays_per_cell": None,
+                   "seconds": statistics.median(runs), "mean": float(np.mean(predicted[mask])), "noise_rel": None,
+                   "noise": None,
                    "rms_vs_reference": rms, "bias_estimate": math.sqrt(max(rms * rms - ref_var, 0.0)),
                    "note": f"pinhole {size:g} mm, index {index:g}; build + apply, median of 3"}
-            rows.append(row)
+            bench.rows.append(row)
             models.append(row)
+    return models
 
-    # ---- fits, the brief's film-pixel figure, and the seconds to 2% at full size ----
+
+def _aim_phase(bench: _RenderBench, full: DisplayConfig, sweeps: dict, quick: bool, film_probe_spp: int,
+               seed: int) -> tuple[dict, dict]:
+    """Fits of noise and seconds vs samples, and the seconds each estimator needs for 2% at full size."""
     fits, aim = {}, {}
     full_cells = full.lightfield_width * full.lightfield_height
-    bench_cells = cfg.lightfield_width * cfg.lightfield_height
+    bench_cells = bench.cfg.lightfield_width * bench.cfg.lightfield_height
     for estimator in ("film", "holes"):
         white_rows = sweeps[(estimator, "white")]
         s = [r["samples"] for r in white_rows]
@@ -323,54 +407,40 @@ def bench_render(config: str | None = None, overrides=(), *, quick: bool = False
         fits[estimator] = {"noise_c": c, "noise_exponent": e, "seconds_a": a, "seconds_per_sample": b,
                            "noise_sqrt_samples": [x * math.sqrt(y) for x, y in zip(n, s)]}
         needed, extrapolated = samples_for_noise(s, n, NOISE_AIM)
-        needed = max(passes, math.ceil(needed))
+        needed = max(bench.passes, math.ceil(needed))
         entry = {"samples": needed, "samples_extrapolated": extrapolated,
                  "seconds_scaled_from_bench": (a + b * needed) * full_cells / bench_cells,
                  "pinholes": f"{full.lightfield_width}x{full.lightfield_height}"}
-        if not quick:
-            probe = needed if estimator == "holes" else min(needed, film_probe_spp)
-            bar.set_description(f"bench render: full size {estimator} {probe}")
-            warm_up(estimator, full, probe)
-            photo = render(estimator, full, np.ones((full.panel.height_px, full.panel.width_px), np.float32),
-                           probe, seed + 100)
-            bar.update()
-            stats = _cell_noise(photo, LightFieldProjection(full).interior())
-            scale = needed / photo.spp if photo.spp < needed else 1.0
-            entry.update({"measured_samples": photo.spp, "measured_seconds": photo.seconds,
-                          "measured_noise_rel": stats["noise_rel"], "seconds": photo.seconds * scale,
-                          "seconds_extrapolated": scale != 1.0})
-            rows.append({"kind": "full_size", "name": estimator, "pattern": "white", "pinholes": entry["pinholes"],
-                         "samples": photo.spp,
-                         "rays_per_cell": photo.spp * (cells_per_film_px if estimator == "film" else 1),
-                         "seconds": photo.seconds, "mean": stats["mean"], "noise_rel": stats["noise_rel"], "noise": stats["noise"],
-                         "rms_vs_reference": None, "bias_estimate": None,
-                         "note": f"full size; {needed} samples needed for {NOISE_AIM:.0%}"
-                                 + (f", seconds x {scale:.3g} (linear in spp)" if scale != 1.0 else "")})
-        else:
+        if quick:
             entry.update({"seconds": entry["seconds_scaled_from_bench"], "seconds_extrapolated": True})
+        else:
+            entry.update(_full_size_probe(bench, full, estimator, needed, film_probe_spp, seed))
         entry["meets_aim"] = entry["seconds"] <= 30.0
         aim[estimator] = entry
-    bar.close()
-    film_px = [x * film_px_per_cell for x in fits["film"]["noise_sqrt_samples"]]
-    film_px_mean = [r["noise"] / r["mean"] * film_px_per_cell * math.sqrt(r["samples"])
-                    for r in sweeps[("film", "white")]]
-    result = {
-        "config": name, "hardware": cfg.to_dict(), "full_size": full.to_dict(), "quick": quick,
-        "pinholes": pinholes, "interior_cells": int(mask.sum()), "passes": passes,
-        "film_px_per_cell": film_px_per_cell, "variant": ref.variant, "cpu_count": os.cpu_count(),
-        "target": target, "solve_iterations": solved.iterations,
-        "noise_definition": "noise_rel: sqrt(median over interior cells of the per-cell variance estimate) / mean "
-                            "perceived value (white pattern); noise: sqrt(mean variance), white = 1 units",
-        "rows": rows, "fits": fits,
-        "film_pixel_noise_sqrt_spp": {"measured": film_px, "median": float(np.median(film_px)),
-                                      "measured_mean_variance": film_px_mean,
-                                      "median_mean_variance": float(np.median(film_px_mean)), "brief": 5.1},
-        "reference": {"rays_per_cell": ref.spp, "seconds": ref.seconds, "noise_floor": math.sqrt(ref_var)},
-        "models": models, "aim": {"noise_rel": NOISE_AIM, "seconds": 30.0, "cores": os.cpu_count(),
-                                  "estimators": aim},
-    }
-    result["equal_noise_speedups"] = equal_noise_speedups(result)
-    return result
+    return fits, aim
+
+
+def _full_size_probe(bench: _RenderBench, full: DisplayConfig, estimator: str, needed: int, film_probe_spp: int,
+                     seed: int) -> dict:
+    """Render the full-size display with ``estimator`` (the film at most ``film_probe_spp``) and time it."""
+    probe = needed if estimator == "holes" else min(needed, film_probe_spp)
+    bench.bar.set_description(f"bench render: full size {estimator} {probe}")
+    bench.warm_up(estimator, full, probe)
+    photo = bench.render(estimator, full, np.ones((full.panel.height_px, full.panel.width_px), np.float32),
+                         probe, seed + 100)
+    bench.bar.update()
+    stats = _cell_noise(photo, judged_cells(LightFieldProjection(full)))
+    scale = needed / photo.spp if photo.spp < needed else 1.0
+    bench.rows.append({"kind": "full_size", "name": estimator, "pattern": "white",
+                       "pinholes": f"{full.lightfield_width}x{full.lightfield_height}", "samples": photo.spp,
+                       "rays_per_cell": photo.spp * (bench.film_px_per_cell ** 2 if estimator == "film" else 1),
+                       "seconds": photo.seconds, "mean": stats["mean"], "noise_rel": stats["noise_rel"],
+                       "noise": stats["noise"], "rms_vs_reference": None, "bias_estimate": None,
+                       "note": f"full size; {needed} samples needed for {NOISE_AIM:.0%}"
+                               + (f", seconds x {scale:.3g} (linear in spp)" if scale != 1.0 else "")})
+    return {"measured_samples": photo.spp, "measured_seconds": photo.seconds,
+            "measured_noise_rel": stats["noise_rel"], "seconds": photo.seconds * scale,
+            "seconds_extrapolated": scale != 1.0}
 
 
 def equal_noise_speedups(result: dict) -> list[dict]:
@@ -409,7 +479,8 @@ def format_render_table(result: dict) -> str:
     lines.append(f"film: relative noise per film pixel x sqrt(spp) = {fp['median']:.2f} from the median variance, "
                  f"{fp['median_mean_variance']:.2f} from the mean variance (brief: 5.1)")
     for e in result["equal_noise_speedups"]:
-        lines.append(f"equal noise {e['noise_rel']:.4f}: holes {e['holes_seconds']:.2f} s ({e['rays_per_cell']} rays/cell), "
+        lines.append(f"equal noise {e['noise_rel']:.4f}: holes {e['holes_seconds']:.2f} s "
+                     f"({e['rays_per_cell']} rays/cell), "
                      f"film {e['film_seconds']:.2f} s ({e['film_spp']:.0f} spp"
                      f"{', extrapolated' if e['film_extrapolated'] else ''}): x{e['speedup']:.1f}")
     for estimator, a in result["aim"]["estimators"].items():
@@ -469,7 +540,8 @@ def write_bench_render(out, result: dict) -> list:
                                                   if estimator == "film" else ""))
     xs = np.array([min(r["rays_per_cell"] for r in rows if r["kind"] == "estimator"),
                    max(r["rays_per_cell"] for r in rows if r["kind"] == "estimator")], float)
-    ax2.plot(xs, 5.1 / np.sqrt(xs), ":", color="tab:red", label="brief: 5.1/sqrt(spp) per film pixel = 5.1/sqrt(rays) per cell")
+    ax2.plot(xs, 5.1 / np.sqrt(xs), ":", color="tab:red",
+             label="brief: 5.1/sqrt(spp) per film pixel = 5.1/sqrt(rays) per cell")
     ax2.axhline(result["aim"]["noise_rel"], color="green", linestyle="-.", linewidth=0.8, label="2% aim")
     ax2.set_xscale("log")
     ax2.set_yscale("log")

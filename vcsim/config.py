@@ -25,11 +25,13 @@ from pathlib import Path
 
 import tomli_w
 
-from vcsim.errors import VcsimError
+from vcsim.errors import VcsimError, one_line
 
 PRESETS = ("ipod-touch4", "tablet-300ppi")
 PINHOLE_SHAPES = ("square", "circle")
 SUBPIXEL_LAYOUTS = ("none", "rgb-stripes")
+MIN_LENGTH_MM = 1e-3       # one micron: the smallest length a config may hold
+MAX_INDEX = 4.0            # no transparent solid has a visible-light refractive index above this
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,17 @@ class DisplayConfig:
         if section == "eye" and "prescription_d" in values:
             data["eye"].pop("focus_mm", None)
         return from_dict(data, self.name)
+
+    def cropped(self, width_pinholes: int, height_pinholes: int | None = None) -> DisplayConfig:
+        """The display cut down to ``width_pinholes`` x ``height_pinholes`` pinholes (square by default).
+
+        Same optics: the panel keeps its pitch and ``pixels_per_pinhole``, only its pixel counts
+        change (k x the pinhole counts), so the display stays centred on the optical axis. The
+        copy is validated like a file (a count below 1 is refused naming ``panel.width_px``).
+        """
+        k = self.mask.pixels_per_pinhole
+        height = width_pinholes if height_pinholes is None else height_pinholes
+        return self.replace("panel", width_px=k * width_pinholes, height_px=k * height)
 
     # ---- serialisation -----------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -228,14 +241,21 @@ def validate(cfg: DisplayConfig) -> None:
     _require(m.pinhole_shape in PINHOLE_SHAPES,
              f"mask.pinhole_shape must be one of {', '.join(PINHOLE_SHAPES)} (got {m.pinhole_shape!r})")
     _require(m.pinhole_size_mm > 0, f"mask.pinhole_size_mm must be > 0 (got {m.pinhole_size_mm})")
-    _require(m.pinhole_size_mm <= cfg.pinhole_pitch_mm,
-             f"mask.pinhole_size_mm = {m.pinhole_size_mm} is larger than the pinhole pitch "
-             f"{cfg.pinhole_pitch_mm:g} mm")
     _require(s.gap_mm > 0, f"spacer.gap_mm must be > 0 (got {s.gap_mm})")
     _require(s.index >= 1, f"spacer.index must be >= 1 (got {s.index})")
     _require(e.pupil_mm > 0, f"eye.pupil_mm must be > 0 (got {e.pupil_mm})")
     _require(e.distance_mm > 0, f"eye.distance_mm must be > 0 (got {e.distance_mm})")
     _require(e.focus_mm > 0, f"eye.focus_mm must be > 0 (got {e.focus_mm})")
+    for where, value in (("panel.pitch_mm", p.pitch_mm), ("mask.pinhole_size_mm", m.pinhole_size_mm),
+                         ("spacer.gap_mm", s.gap_mm), ("eye.pupil_mm", e.pupil_mm),
+                         ("eye.distance_mm", e.distance_mm), ("eye.focus_mm", e.focus_mm)):
+        _require(value >= MIN_LENGTH_MM, f"{where} = {value:g} mm is below a micron: no display or eye is "
+                 f"that small, and geometric optics stops meaning anything there")
+    _require(m.pinhole_size_mm <= cfg.pinhole_pitch_mm,
+             f"mask.pinhole_size_mm = {m.pinhole_size_mm} is larger than the pinhole pitch "
+             f"{cfg.pinhole_pitch_mm:g} mm")
+    _require(s.index <= MAX_INDEX, f"spacer.index = {s.index} is not a transparent solid's: visible-light "
+             f"refractive indices stay below {MAX_INDEX:g}")
 
 
 # ---- loading ---------------------------------------------------------------------------
@@ -245,7 +265,7 @@ def parse_override(text: str) -> tuple[str, str, object]:
     key, sep, raw = text.partition("=")
     section, dot, name = key.strip().partition(".")
     if not sep or not dot or not section or not name:
-        raise VcsimError(f"--set expects SECTION.KEY=VALUE (got {text!r})")
+        raise VcsimError(f"an override is SECTION.KEY=VALUE (got {text!r})")
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
@@ -254,13 +274,21 @@ def parse_override(text: str) -> tuple[str, str, object]:
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """Apply ``SECTION.KEY=VALUE`` overrides to a TOML-shaped dict (a copy).
+
+    An override of the eye's focus replaces the file's (``focus_mm`` or ``prescription_d``);
+    both in one list of overrides is refused, since one would silently win.
+    """
     data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    keys = {parse_override(text)[:2] for text in overrides or []}
+    if {("eye", "focus_mm"), ("eye", "prescription_d")} <= keys:
+        raise VcsimError("give eye.focus_mm or eye.prescription_d, not both")
     for text in overrides or []:
         section, key, value = parse_override(text)
         if section not in _SECTIONS:
-            raise VcsimError(f"unknown config section {section!r} in --set {text!r}")
+            raise VcsimError(f"unknown config section {section!r} in override {text!r}")
         if key not in _allowed_keys(section):
-            raise VcsimError(f"unknown key {section}.{key} in --set {text!r}")
+            raise VcsimError(f"unknown key {section}.{key} in override {text!r}")
         target = data.setdefault(section, {})
         target[key] = value
         if key == "prescription_d":
@@ -275,18 +303,37 @@ def _read_toml(source: str) -> tuple[dict, str]:
         text = resources.files("vcsim.presets").joinpath(f"{source}.toml").read_text()
         return tomllib.loads(text), source
     path = Path(source)
+    if path.is_dir():
+        raise VcsimError(f"config {source} is a folder, not a TOML file")
     if not path.is_file():
         if path.suffix.lower() != ".toml" and not path.exists():
             raise VcsimError(f"unknown preset or missing config file {source!r} "
                              f"(presets: {', '.join(PRESETS)})")
         raise VcsimError(f"config file not found: {source}")
     try:
-        return tomllib.loads(path.read_text()), path.stem
+        return tomllib.loads(path.read_text(encoding="utf-8")), path.stem
+    except UnicodeDecodeError:
+        raise VcsimError(f"{source}: not a text file (TOML is UTF-8 text)") from None
     except tomllib.TOMLDecodeError as exc:
-        raise VcsimError(f"{source}: not valid TOML ({exc})") from None
+        raise VcsimError(f"{source}: not valid TOML ({one_line(exc)})") from None
+    except OSError as exc:
+        raise VcsimError(f"cannot read config {source}: {exc.strerror or one_line(exc)}") from None
 
 
 def load_config(source: str, overrides: list[str] | None = None) -> DisplayConfig:
-    """Load a preset name or a TOML path, apply ``--set`` overrides, validate."""
+    """Load a preset name or a TOML path, apply overrides, validate.
+
+    Parameters
+    ----------
+    source : str
+        A preset name (:data:`PRESETS`) or the path of a TOML file (sections as in the module doc).
+    overrides : list of str
+        ``SECTION.KEY=VALUE`` strings (``--set``), VALUE read as TOML; applied in order.
+
+    Returns
+    -------
+    DisplayConfig
+        Validated: a non-physical value raises :class:`VcsimError` naming the field.
+    """
     data, name = _read_toml(source)
     return from_dict(apply_overrides(data, overrides or []), name)

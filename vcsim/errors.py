@@ -7,3 +7,9 @@ class VcsimError(ValueError):
     The CLI prints ``vcsim: error: <message>`` and exits with status 2; the library
     raises it wherever input is not physical or not what was asked for.
     """
+
+
+def one_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type name if it has none)."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

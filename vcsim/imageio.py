@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import imageio.v3
 import numpy as np
 import OpenEXR
-import skimage.io
 
-from vcsim.errors import VcsimError
+from vcsim.errors import VcsimError, one_line
+from vcsim.outputs import atomic_file
 
 
 def srgb_to_linear(values):
@@ -29,7 +30,7 @@ def linear_to_srgb(values):
 
 
 def read_image(path) -> np.ndarray:
-    """Read an EXR (linear) or PNG (sRGB-decoded) file as linear float64, alpha dropped."""
+    """Read an EXR (linear) or PNG (sRGB-decoded) file as linear float64 (h, w) or (h, w, 3), alpha dropped."""
     path = Path(path)
     if not path.is_file():
         raise VcsimError(f"image file not found: {path}")
@@ -41,53 +42,59 @@ def read_image(path) -> np.ndarray:
                 name = "RGB" if "RGB" in channels else "RGBA" if "RGBA" in channels else next(iter(channels))
                 image = np.asarray(channels[name].pixels, dtype=np.float64)
         elif suffix == ".png":
-            raw = skimage.io.imread(str(path))
+            raw = imageio.v3.imread(path)
             image = srgb_to_linear(raw.astype(np.float64) / np.iinfo(raw.dtype).max)
         else:
             raise VcsimError(f"{path}: unsupported image type {suffix!r} (use .exr or .png)")
     except VcsimError:
         raise
     except Exception as exc:  # a corrupt or truncated file
-        raise VcsimError(f"{path}: cannot read image ({exc})") from None
-    if image.ndim == 3 and image.shape[2] == 4:
-        image = image[..., :3]
+        raise VcsimError(f"{path}: cannot read image ({one_line(exc)})") from None
+    if image.ndim == 3 and image.shape[2] in (2, 4):     # grey + alpha, RGB + alpha: alpha dropped
+        image = image[..., :-1]
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[..., 0]
-    return image
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3) or min(image.shape[:2]) < 1:
+        raise VcsimError(f"{path}: expected a grey or RGB image, got an array of shape {image.shape}")
+    return np.ascontiguousarray(image)
+
+
+RADIANCE_TOLERANCE = 1e-5
 
 
 def check_radiance(image: np.ndarray, what: str) -> np.ndarray:
-    """Refuse NaNs, infinities and values outside [0, 1] (with a one-line message)."""
+    """Refuse NaNs, infinities and values outside [0, 1] (with a one-line message).
+
+    Values within :data:`RADIANCE_TOLERANCE` of the range (float32 round-off, e.g. vcsim's own
+    perceived images, whose white is 1 to ~1e-7) are clipped into it.
+    """
     if not np.all(np.isfinite(image)):
         raise VcsimError(f"{what} contains NaN or infinite values")
     lo, hi = float(np.min(image)), float(np.max(image))
-    if lo < 0 or hi > 1:
-        raise VcsimError(f"{what} has values outside [0, 1] (min {lo:.4g}, max {hi:.4g})")
-    return image
+    if lo < -RADIANCE_TOLERANCE or hi > 1 + RADIANCE_TOLERANCE:
+        raise VcsimError(f"{what} has values outside [0, 1] (min {lo:.4g}, max {hi:.4g}; "
+                         f"tolerance {RADIANCE_TOLERANCE:g})")
+    return np.clip(image, 0.0, 1.0)
 
 
-def _claim(path, force: bool) -> Path:
+def write_exr(path, image) -> Path:
+    """Write a linear float image as a 32-bit float EXR (atomically: no half-written file).
+
+    The caller claims ``path`` first (:func:`vcsim.outputs.claim_files`).
+    """
     path = Path(path)
-    if path.exists() and not force:
-        raise VcsimError(f"{path} exists (use --force to overwrite)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def write_exr(path, image, force: bool = False) -> Path:
-    """Write a linear float image as a 32-bit float EXR."""
-    path = _claim(path, force)
     data = np.ascontiguousarray(image, dtype=np.float32)
     name = "RGB" if data.ndim == 3 else "Y"
-    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
-                      {name: data}) as exr:
-        exr.write(str(path))
+    with atomic_file(path) as temporary, OpenEXR.File(
+            {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {name: data}) as exr:
+        exr.write(str(temporary))
     return path
 
 
-def write_png(path, image, force: bool = False) -> Path:
-    """Write a linear image as an 8-bit sRGB PNG (clipped to [0, 1])."""
-    path = _claim(path, force)
+def write_png(path, image) -> Path:
+    """Write a linear image as an 8-bit sRGB PNG (clipped to [0, 1]; atomically)."""
+    path = Path(path)
     encoded = np.round(linear_to_srgb(image) * 255).astype(np.uint8)
-    skimage.io.imsave(str(path), encoded, check_contrast=False)
+    with atomic_file(path) as temporary:
+        imageio.v3.imwrite(temporary, encoded, extension=".png")
     return path

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from vcsim.config import DisplayConfig, Eye, Mask
+from vcsim.errors import VcsimError
 
 JINC_FIRST_ZERO = 1.2196698912665045  # first zero of 2 J1(pi x) / (pi x), in units of 1/diameter
 
@@ -33,6 +34,65 @@ def blur_factor(eye: Eye) -> float:
 def circle_of_confusion_mm(eye: Eye) -> float:
     """Diameter of the defocus blur disk on the display plane, a |1 - d_o/d_f| (thesis Eq. 3.9)."""
     return eye.pupil_mm * abs(blur_factor(eye))
+
+
+def focus_for_blur(cfg: DisplayConfig, blur_px: float, *, myopic: bool = False,
+                   pitch_mm: float | None = None) -> float:
+    """Focus distance at which the eye of ``cfg`` sees a defocus blur of ``blur_px`` pixels.
+
+    Inverts the circle of confusion on the display plane (thesis Eq. 3.9,
+    :func:`circle_of_confusion_mm`) for the focus distance d_f::
+
+        c = a |1 - d_o / d_f|,   c = blur_px x pitch,   beta = c / a
+
+        d_f = d_o / (1 - beta)    focus behind the display (hyperopic; needs beta <= 1)
+        d_f = d_o / (1 + beta)    focus in front of it (myopic; any beta)
+
+    with a the pupil diameter and d_o the eye's distance to the display.
+
+    Parameters
+    ----------
+    cfg : DisplayConfig
+        The display and eye: its pupil and distance are used, its focus is not.
+    blur_px : float
+        The wanted diameter of the blur disk, >= 0, in pixels of ``pitch_mm``.
+    myopic : bool, optional
+        Take the root in front of the display (d_f < d_o) instead of the one behind it.
+    pitch_mm : float, optional
+        The pixel pitch ``blur_px`` counts in; by default the light-field (pinhole) pitch k p, as
+        :func:`vcsim.solvers.singlelayer.blur_diameter_px`, its forward counterpart.
+
+    Returns
+    -------
+    float
+        d_f in mm: d_o for no blur, ``inf`` when the root behind the display is at beta = 1.
+
+    Raises
+    ------
+    VcsimError
+        For a negative or non-finite blur or pitch, or a blur behind the display wider than the
+        pupil (beta > 1: the focus would lie beyond infinity).
+
+    Examples
+    --------
+    >>> from vcsim.config import load_config
+    >>> cfg = load_config("ipod-touch4")        # d_o = 250 mm, a = 6 mm, k p = 0.39 mm
+    >>> round(focus_for_blur(cfg, 6.0), 3), round(focus_for_blur(cfg, 6.0, myopic=True), 3)
+    (409.836, 179.856)
+    """
+    pitch = cfg.pinhole_pitch_mm if pitch_mm is None else pitch_mm
+    if not (math.isfinite(pitch) and pitch > 0):
+        raise VcsimError(f"pixel pitch must be a finite number > 0 mm (got {pitch})")
+    if not (math.isfinite(blur_px) and blur_px >= 0):
+        raise VcsimError(f"blur must be a finite number >= 0 px (got {blur_px})")
+    beta = blur_px * pitch / cfg.eye.pupil_mm
+    if myopic:
+        return cfg.eye.distance_mm / (1.0 + beta)
+    if beta > 1:
+        raise VcsimError(f"a blur of {blur_px:g} px ({blur_px * pitch:g} mm) is wider than the "
+                         f"{cfg.eye.pupil_mm:g} mm pupil: no focus behind the display gives it "
+                         f"(at most {cfg.eye.pupil_mm / pitch:g} px; a myopic focus can)")
+    return math.inf if beta == 1 else cfg.eye.distance_mm / (1.0 - beta)
 
 
 def refracted_offset(slope, gap_mm: float, index: float):
@@ -125,7 +185,23 @@ def disk_rect_area(radius, x0, x1, y0, y1):
 
 
 def geometry_report(cfg: DisplayConfig) -> dict[str, float | int]:
-    """The figures ``vcsim info`` prints: stable snake_case keys, units in the names."""
+    """The figures ``vcsim info`` prints: stable snake_case keys, units in the names.
+
+    Parameters
+    ----------
+    cfg : DisplayConfig
+
+    Returns
+    -------
+    dict
+        Views in the pupil, view spacing and viewing-zone period (mm), defocus (D), circle of
+        confusion (mm, light-field px, panel px), resolutions and size, and the bandwidths of a
+        conventional display, a virtual plane and light-field prefiltering (cycles/mm, cycles/deg).
+
+    References
+    ----------
+    Huang, thesis Eqs. 3.9 (blur), 6.2-6.4 (bandwidths).
+    """
     coc = circle_of_confusion_mm(cfg.eye)
     d_o = cfg.eye.distance_mm
     band = bandwidths(cfg)

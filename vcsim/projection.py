@@ -48,10 +48,17 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from vcsim import memory
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.optics import (blur_factor, circle_of_confusion_mm, disk_rect_area, pinhole_area_mm2,
-                          refracted_offset, refracted_offset_slope)
+from vcsim.optics import (
+    blur_factor,
+    circle_of_confusion_mm,
+    disk_rect_area,
+    pinhole_area_mm2,
+    refracted_offset,
+    refracted_offset_slope,
+)
 
 
 @dataclass(frozen=True)
@@ -91,6 +98,8 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     gap, n = cfg.spacer.gap_mm, cfg.spacer.index
     n_holes = n_px // k
     half_emit = 0.5 * p * math.sqrt(cfg.panel.fill_factor)
+    samples = quad.pupil_cells * quad.subsamples
+    memory.require(5 * 8 * n_holes * samples, f"the projection of a {n_px}-pixel panel row")
 
     # ---- pupil sub-samples (relative to the pupil centre) and chief landing per sample ----
     a = cfg.eye.pupil_mm
@@ -111,6 +120,9 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     cell_hi = np.floor((hole_x + s / 2 - shift.min()) / kp).astype(int)
     n_pix = int((px_hi - px_lo).max()) + 1
     n_cell = int((cell_hi - cell_lo).max()) + 1
+    memory.require(8.0 * n_holes * n_pix * samples * (hole_edges.size - 1) * (4 + n_cell / quad.subsamples),
+                   f"the projection ({n_pix} panel pixels x {n_cell} cells reached per pinhole, e.g. from "
+                   f"a {cfg.eye.pupil_mm:g} mm pupil at {cfg.eye.distance_mm:g} mm)")
 
     # ---- closed-form overlap: hole sub-interval ∩ "seen in cell" ∩ "lands in pixel" ----
     pix = px_lo[:, None] + np.arange(n_pix)                          # (holes, n_pix)
@@ -140,6 +152,12 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     valid = take(used)
     length[~valid] = 0.0
     return _AxisTable(length, np.where(valid, take(cell), 0), np.where(valid, take(pixel), 0), valid)
+
+
+def _group_size(table: _AxisTable, n_cells: int) -> int:
+    """The most (hole, pair) entries landing in one cell: the width of :func:`_group_by_cell`."""
+    cells = table.cell[table.valid]
+    return max(int(np.bincount(cells, minlength=n_cells).max()), 1) if cells.size else 1
 
 
 def _group_by_cell(table: _AxisTable, n_cells: int) -> np.ndarray:
@@ -202,6 +220,11 @@ class LightFieldProjection:
         self.quadrature = quad = quadrature or Quadrature()
         self.perceived_shape = (cfg.lightfield_height, cfg.lightfield_width)
         self.pattern_shape = (cfg.panel.height_px, cfg.panel.width_px)
+        h, w = self.perceived_shape
+        blur_cells = max(1.0, circle_of_confusion_mm(cfg.eye) / cfg.pinhole_pitch_mm)
+        memory.require(40.0 * h * w * blur_cells**2,       # each cell sees at least blur_cells^2 pinholes
+                       f"the projection matrix (at least {h * w * blur_cells**2:.3g} non-zeros: {w}x{h} cells, "
+                       f"each blurred over {blur_cells:.3g}^2 pinholes)")
 
         # ---- hole and pupil integration weights (exact disk/rectangle overlaps) ----
         s, a = cfg.mask.pinhole_size_mm, cfg.eye.pupil_mm
@@ -222,12 +245,21 @@ class LightFieldProjection:
         # ---- per-axis overlaps; y runs downwards (row index), so the eye's y flips ----
         tx = _axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, hole_edges)
         ty = _axis_table(cfg, cfg.panel.height_px, -cfg.eye.offset_y_mm, quad, hole_edges)
+        entries = float(h * w) * _group_size(tx, w) * _group_size(ty, h)
+        memory.require(4.0 * tx.valid.size * ty.valid.size + 40.0 * entries,
+                       f"the projection matrix ({entries:.3g} non-zeros for {h}x{w} cells)")
         fx = tx.length.reshape(tx.valid.size, -1).astype(dtype)
         fy = ty.length.reshape(ty.valid.size, -1).astype(dtype)
-        pair_weight = fy @ (weight.T.astype(dtype) @ fx.T)           # (y pairs, x pairs)
+        # (y pairs, x pairs) = fy W^T fx^T as sparse x dense products, not BLAS GEMMs: SciPy sums
+        # each entry over the non-zeros in index order, so the weights (and every result built on
+        # them) are bit-identical whatever the BLAS, its thread count or the CPU it picked kernels
+        # for. OpenBLAS's float32 GEMM is not: its AVX2 kernels round differently with 1 thread (a
+        # Dask worker: OPENBLAS_NUM_THREADS=1) and with several (tests/test_sweep.py). fy is sparse
+        # (a pair is seen from few pupil cells), so this is as fast as the GEMM.
+        inner = sp.csr_matrix(weight.T.astype(dtype)) @ np.ascontiguousarray(fx.T)
+        pair_weight = sp.csr_matrix(fy) @ inner
 
         # ---- assemble CSR: one row per cell, entries grouped by the cell's x and y pairs ----
-        h, w = self.perceived_shape
         gx, gy = _group_by_cell(tx, w), _group_by_cell(ty, h)        # -1 pads -> zero weight
         padded = np.pad(pair_weight, ((0, 1), (0, 1)))
         nx = np.int32(padded.shape[1])
@@ -239,6 +271,10 @@ class LightFieldProjection:
         n_px = cfg.panel.width_px * cfg.panel.height_px
         matrix = sp.csr_matrix((data.ravel(), cols.ravel(), indptr), shape=(h * w, n_px))
         matrix.eliminate_zeros()
+        if matrix.nnz == 0:
+            raise VcsimError(f"the eye sees none of the display: no ray from the {cfg.eye.pupil_mm:g} mm pupil at "
+                             f"({cfg.eye.offset_x_mm:g}, {cfg.eye.offset_y_mm:g}) mm through a pinhole reaches "
+                             f"the {cfg.width_mm:g} x {cfg.height_mm:g} mm panel")
         self.matrix = matrix
         self._blocks = _row_blocks(matrix)
         self._blocks_t = _row_blocks(matrix.T.tocsr())
@@ -272,21 +308,51 @@ class LightFieldProjection:
         return out
 
     def interior(self) -> np.ndarray:
-        """Boolean (h, w) mask of cells farther than the blur radius from the display edge.
+        """Boolean (h, w) mask of the interior cells (:func:`interior_cells`)."""
+        return interior_cells(self.cfg)
 
-        The margin adds the largest chief-ray landing offset (rays from edge pinholes can land
-        beyond the panel) and one pinhole pitch.
-        """
-        cfg = self.cfg
-        kp = cfg.pinhole_pitch_mm
-        half = np.array([cfg.width_mm, cfg.height_mm]) / 2
-        eye = np.array([cfg.eye.offset_x_mm, cfg.eye.offset_y_mm])
-        reach = (half + np.abs(eye) + cfg.eye.pupil_mm / 2) / cfg.eye.distance_mm
-        landing = refracted_offset(reach, cfg.spacer.gap_mm, cfg.spacer.index).max()
-        margin = circle_of_confusion_mm(cfg.eye) / 2 + landing + kp
-        h, w = self.perceived_shape
-        x = (np.arange(w) + 0.5) * kp
-        y = (np.arange(h) + 0.5) * kp
-        ok_x = (x > margin) & (x < w * kp - margin)
-        ok_y = (y > margin) & (y < h * kp - margin)
-        return ok_y[:, None] & ok_x[None, :]
+
+def interior_cells(cfg: DisplayConfig) -> np.ndarray:
+    """Boolean (h, w) mask of cells farther than the blur radius from the display edge.
+
+    The margin adds the largest chief-ray landing offset (rays from edge pinholes can land
+    beyond the panel) and one pinhole pitch. All-ones patterns give 1 exactly here.
+    """
+    kp = cfg.pinhole_pitch_mm
+    half = np.array([cfg.width_mm, cfg.height_mm]) / 2
+    eye = np.array([cfg.eye.offset_x_mm, cfg.eye.offset_y_mm])
+    reach = (half + np.abs(eye) + cfg.eye.pupil_mm / 2) / cfg.eye.distance_mm
+    landing = refracted_offset(reach, cfg.spacer.gap_mm, cfg.spacer.index).max()
+    margin = circle_of_confusion_mm(cfg.eye) / 2 + landing + kp
+    h, w = cfg.lightfield_height, cfg.lightfield_width
+    x = (np.arange(w) + 0.5) * kp
+    y = (np.arange(h) + 0.5) * kp
+    ok_x = (x > margin) & (x < w * kp - margin)
+    ok_y = (y > margin) & (y < h * kp - margin)
+    return ok_y[:, None] & ok_x[None, :]
+
+
+MIN_JUDGED_CELLS = 3   # SSIM's smallest window
+
+
+def judged_cells(source) -> np.ndarray:
+    """The cells every metric is computed on: the interior, checked to be large enough to judge.
+
+    Parameters
+    ----------
+    source : LightFieldProjection, StackedProjection or DisplayConfig
+        An operator (its ``interior()``) or a configuration (:func:`interior_cells`).
+
+    Returns
+    -------
+    (h, w) bool array. A display whose interior is narrower than :data:`MIN_JUDGED_CELLS` on a
+    side (too small for its blur) is refused with a one-line :class:`VcsimError`.
+    """
+    mask = source.interior() if hasattr(source, "interior") else interior_cells(source)
+    rows, cols = int(mask.any(axis=1).sum()), int(mask.any(axis=0).sum())
+    if min(rows, cols) < MIN_JUDGED_CELLS:
+        shape = mask.shape
+        raise VcsimError(f"the display's interior (cells farther than the blur radius from its edges) is "
+                         f"{cols}x{rows} of its {shape[1]}x{shape[0]} cells, too small to judge (at least "
+                         f"{MIN_JUDGED_CELLS}x{MIN_JUDGED_CELLS}): use a larger panel or less defocus")
+    return mask

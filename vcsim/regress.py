@@ -12,33 +12,29 @@ The test (the approach of Mitsuba's own render tests, per light-field cell):
     z = (test - ref) / sqrt(var (1 + 1 / K)),   p = 2 (1 - Phi(|z|))
 
 and with m cells the Sidak-corrected level is alpha_s = 1 - (1 - alpha)^(1/m), alpha = 1%. A
-render passes when at most ``MAX_FAILING_FRACTION`` of its cells have p < alpha_s (which catches
-local errors: a shifted mask, a wrong pixel mapping) and the mean z over all cells stays within
-``GLOBAL_Z`` standard errors (which catches small global errors no single cell can show: a 1%
-exposure change).
+render passes when at most ``vcsim.metrics.MAX_FAILING_FRACTION`` (0.2%) of its cells have
+p < alpha_s (which catches local errors: a shifted mask, a wrong pixel mapping) and the mean z
+over all cells stays within ``vcsim.metrics.GLOBAL_Z`` (4) standard errors (which catches small
+global errors no single cell can show: a 1% exposure change). The test itself is
+:func:`vcsim.metrics.cell_z_test`, shared with ``vcsim validate``.
 """
 
 from __future__ import annotations
 
 import json
-import math
-import shutil
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import norm
 
 from vcsim.config import DisplayConfig, load_config
-from vcsim.errors import VcsimError
+from vcsim.errors import VcsimError, one_line
 from vcsim.imageio import read_image, write_exr
+from vcsim.metrics import ZTest, cell_z_test
+from vcsim.outputs import staged_files
 from vcsim.projection import LightFieldProjection
 from vcsim.solvers import solve
 from vcsim.targets import make_target
 
-ALPHA = 0.01
-MAX_FAILING_FRACTION = 0.002
-GLOBAL_Z = 4.0
 DEFAULT_REFS = Path("validation/refs")
 
 REFERENCE_RENDERS = 64
@@ -53,32 +49,16 @@ CASES = {
 }
 
 
-@dataclass
-class Comparison:
-    """Outcome of one regression comparison."""
-
-    passed: bool
-    failing_fraction: float
-    global_z: float
-    p_values: np.ndarray
-    z: np.ndarray
-
-    def summary(self) -> dict:
-        return {"passed": self.passed, "failing_fraction": self.failing_fraction, "global_z": self.global_z,
-                "cells": int(self.z.size)}
+Comparison = ZTest          # the outcome of one regression comparison (vcsim.metrics.ZTest)
 
 
 def compare(test: np.ndarray, reference: np.ndarray, variance: np.ndarray, renders: int) -> Comparison:
-    """Per-cell Z-test of ``test`` against the mean of ``renders`` like it, Sidak-corrected."""
+    """Per-cell Z-test of ``test`` against the mean of ``renders`` like it, Sidak-corrected
+    (:func:`vcsim.metrics.cell_z_test`; the reference's own noise adds ``variance / renders``)."""
     variance = variance * (1.0 + 1.0 / renders)
     if np.any(variance <= 0):
         raise VcsimError("reference variance has non-positive cells: re-render the references (--update)")
-    z = (test - reference) / np.sqrt(variance)
-    p = 2.0 * norm.sf(np.abs(z))
-    level = 1.0 - (1.0 - ALPHA) ** (1.0 / z.size)
-    failing = float(np.mean(p < level))
-    global_z = float(z.mean() * math.sqrt(z.size))
-    return Comparison(failing <= MAX_FAILING_FRACTION and abs(global_z) <= GLOBAL_Z, failing, global_z, p, z)
+    return cell_z_test(test, reference, variance)
 
 
 def case_config(name: str) -> DisplayConfig:
@@ -88,7 +68,7 @@ def case_config(name: str) -> DisplayConfig:
 
 def render_case(name: str, pattern: np.ndarray, seed: int, variant: str | None = None, progress: bool = False):
     """Render case ``name`` showing ``pattern`` with its estimator and samples (see :mod:`vcsim.validate`)."""
-    from vcsim.validate import render_perceived
+    from vcsim.render import render_perceived
     _, _, estimator, samples = CASES[name]
     return render_perceived(case_config(name), pattern, estimator=estimator, samples=samples, seed=seed,
                             variant=variant, progress=progress)
@@ -105,8 +85,8 @@ def update_references(refs: Path = DEFAULT_REFS, names=None, variant: str | None
     """(Re-)render the references of ``names`` (default all): K renders each, mean and variance."""
     from vcsim.progress import progress_bar
     written = []
-    for name in names or CASES:
-        _, _, estimator, samples = CASES[name]
+    for name in case_names(names):
+        estimator = CASES[name][2]
         cfg = case_config(name)
         folder = refs / name
         pattern_path = folder / "pattern.exr"
@@ -124,45 +104,87 @@ def update_references(refs: Path = DEFAULT_REFS, names=None, variant: str | None
             {"estimator": estimator, "samples": renders[0].spp, "renders": REFERENCE_RENDERS,
              "variant": renders[0].variant, "seconds_per_render": round(float(np.median(
                  [r.seconds for r in renders])), 3)}, indent=2) + "\n")
-        write_exr(pattern_path, pattern, force=True)
-        write_exr(folder / "reference.exr", stack.mean(axis=0), force=True)
-        write_exr(folder / "variance.exr", stack.var(axis=0, ddof=1), force=True)
+        write_exr(pattern_path, pattern)
+        write_exr(folder / "reference.exr", stack.mean(axis=0))
+        write_exr(folder / "variance.exr", stack.var(axis=0, ddof=1))
         written.append(name)
     return written
 
 
+def case_names(names=None) -> list[str]:
+    """``names`` (default: every case), each checked to be a known case."""
+    names = list(names or CASES)
+    for name in names:
+        if name not in CASES:
+            raise VcsimError(f"unknown regression case {name!r} (known: {', '.join(CASES)})")
+    return names
+
+
 def load_reference(refs: Path, name: str) -> dict:
-    folder = refs / name
+    """A case's committed reference: pattern, reference, variance and ``case.json``, each checked."""
+    folder = Path(refs) / name
     if not (folder / "reference.exr").exists():
-        raise VcsimError(f"no reference for {name} under {refs} (run `vcsim regress --update` in the repository)")
-    meta = json.loads((folder / "case.json").read_text())
-    return {"pattern": read_image(folder / "pattern.exr"), "reference": read_image(folder / "reference.exr"),
-            "variance": read_image(folder / "variance.exr"), **meta}
+        raise VcsimError(f"no reference for {name} under {refs} (the references must be rendered first)")
+    try:
+        meta = json.loads((folder / "case.json").read_text())
+        renders = int(meta["renders"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise VcsimError(f"{folder / 'case.json'} is not a valid case file ({one_line(exc)})") from None
+    if renders < 2:
+        raise VcsimError(f"{folder / 'case.json'}: a reference needs at least 2 renders (got {renders})")
+    ref = {"pattern": read_image(folder / "pattern.exr"), "reference": read_image(folder / "reference.exr"),
+           "variance": read_image(folder / "variance.exr"), **meta, "renders": renders}
+    cfg = case_config(name)
+    shapes = {"pattern": (cfg.panel.height_px, cfg.panel.width_px),
+              "reference": (cfg.lightfield_height, cfg.lightfield_width),
+              "variance": (cfg.lightfield_height, cfg.lightfield_width)}
+    for key, shape in shapes.items():
+        if ref[key].shape[:2] != shape:
+            raise VcsimError(f"{folder / (key + '.exr')} is {ref[key].shape[1]}x{ref[key].shape[0]}, but case "
+                             f"{name} needs {shape[1]}x{shape[0]}")
+    return ref
+
+
+def check_references(refs: Path, names) -> None:
+    """Refuse, before any render, a missing reference folder or a case that is missing or corrupt."""
+    if not Path(refs).is_dir():
+        raise VcsimError(f"no reference folder {refs} (run from the repository root, or name the folder)")
+    for name in names:
+        load_reference(refs, name)
+
+
+DIAGNOSTICS = ("image", "reference", "error", "p_value")
+
+
+def diagnostic_files(names) -> list[str]:
+    """The files a failing case may write under the output folder (``NAME/LABEL.exr``)."""
+    return [f"{name}/{label}.exr" for name in names for label in DIAGNOSTICS]
 
 
 def run_regression(refs: Path = DEFAULT_REFS, out: Path | None = None, seed: int = 0, names=None,
-                   variant: str | None = None, progress: bool = True) -> dict[str, dict]:
+                   variant: str | None = None, progress: bool = True, junit: Path | None = None) -> dict[str, dict]:
     """Render every case at its test sample count and compare; on failure write diagnostics to ``out``.
 
     Diagnostics per failing case, under ``out/NAME/``: ``image.exr`` (the new render),
-    ``reference.exr``, ``error.exr`` (image - reference) and ``p_value.exr``.
+    ``reference.exr``, ``error.exr`` (image - reference) and ``p_value.exr``. With ``junit``, a
+    JUnit XML file there too, one test case per regression case (:func:`vcsim.junit.regression_cases`).
     """
     results = {}
-    for name in names or CASES:
-        if name not in CASES:
-            raise VcsimError(f"unknown regression case {name!r} (known: {', '.join(CASES)})")
+    for name in case_names(names):
         ref = load_reference(refs, name)
         photo = render_case(name, ref["pattern"], seed=seed, variant=variant, progress=progress)
         outcome = compare(photo.perceived, ref["reference"], ref["variance"], ref["renders"])
-        results[name] = {**outcome.summary(), "seconds": photo.seconds}
+        results[name] = {**outcome.summary(), "z_threshold": outcome.z_threshold, "seconds": photo.seconds}
         if not outcome.passed and out is not None:
-            folder = out / name
-            if folder.exists():
-                shutil.rmtree(folder)
-            for label, image in (("image", photo.perceived), ("reference", ref["reference"]),
-                                 ("error", photo.perceived - ref["reference"]), ("p_value", outcome.p_values)):
-                write_exr(folder / f"{label}.exr", image)
-            results[name]["diagnostics"] = str(folder)
+            with staged_files(out) as staging:             # adds or replaces its own files, deletes nothing
+                (staging / name).mkdir()
+                for label, image in zip(DIAGNOSTICS, (photo.perceived, ref["reference"],
+                                                      photo.perceived - ref["reference"], outcome.p_values)):
+                    write_exr(staging / name / f"{label}.exr", image)
+            results[name]["diagnostics"] = str(Path(out) / name)
+    if junit is not None:
+        from vcsim.junit import regression_cases, write_junit
+        write_junit(junit, "vcsim regress", regression_cases(results), properties={"seed": seed, "refs": refs})
     return results
 
 
@@ -197,7 +219,11 @@ def prove(name: str, refs: Path = DEFAULT_REFS, seeds: int = 20, variant: str | 
                                                      ref["renders"]) for scale in (1.01, 0.99)}
     bar.update()
     bar.close()
-    return {"calm_passed": sum(c.passed for c in calm), "seeds": seeds,
+    calm_ok = all(c.passed for c in calm)
+    powerful = not shifted.passed and not any(c.passed for c in exposure.values())
+    return {"verdict": "calm and powerful" if calm_ok and powerful else
+            ("NOT calm" if not calm_ok else "NOT powerful"),
+            "calm_passed": sum(c.passed for c in calm), "seeds": seeds,
             "calm_worst_failing_fraction": max(c.failing_fraction for c in calm),
             "calm_max_abs_global_z": max(abs(c.global_z) for c in calm),
             "mask_shift": shifted.summary(), "exposure": {k: v.summary() for k, v in exposure.items()}}

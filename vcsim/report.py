@@ -1,46 +1,165 @@
-"""Judging solves and writing what people look at: images, side-by-side PNG, metrics JSON."""
+"""Judging solves and writing what people look at: images, side-by-side PNG, metrics JSON.
+
+:func:`solve_method` is the one entry point for every method ``vcsim solve`` offers: the
+light-field prefilter (Eq. 7.4), the ray-traced predistortion, and the comparison methods for
+conventional and multilayer displays (thesis chs. 4-5), each judged by :func:`evaluate`'s rule on
+the same cells (:func:`vcsim.projection.judged_cells`).
+"""
 
 from __future__ import annotations
 
-import contextlib
-import json
-import shutil
-import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from vcsim import metrics
 from vcsim.config import DisplayConfig
+from vcsim.errors import VcsimError
 from vcsim.imageio import write_exr, write_png
 from vcsim.optics import geometry_report
-from vcsim.projection import LightFieldProjection
+from vcsim.outputs import json_text, staged_folder
+from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.regime import regime_flags
-from vcsim.solvers import SolveResult, solve, uncorrected_pattern
+from vcsim.solvers import METHODS, SolveResult, solve, uncorrected_pattern
 from vcsim.targets import make_target
 
+SINGLE_LAYER_METHODS = ("inverse", "wiener", "richardson-lucy", "gradient-prior")
+SOLVE_METHODS = (*METHODS, *SINGLE_LAYER_METHODS, "multilayer", "predistortion")
+LAYERED_METHODS = (*SINGLE_LAYER_METHODS, "multilayer")
+DEFAULT_ITERATIONS = 30     # Richardson-Lucy and gradient-prior iterations
 
-def judged_cells(P: LightFieldProjection) -> np.ndarray:
-    """The cells metrics are computed on: the interior (all cells if the display has none)."""
-    mask = P.interior()
-    return mask if mask.any() else np.ones(P.perceived_shape, dtype=bool)
+
+def _judged(shown: np.ndarray, reference: np.ndarray, mask: np.ndarray, **extra) -> dict:
+    """The report row of one perceived image: objective over all cells, metrics over ``mask``."""
+    return {"objective": float(np.mean((shown - reference) ** 2)), **metrics.report(shown, reference, mask),
+            **extra}
 
 
 def evaluate(P: LightFieldProjection, result: SolveResult, target: np.ndarray):
-    """Report of a solve and of the uncorrected baseline (the target shown as is).
+    """Report of a light-field solve and of the uncorrected baseline (the target shown as is).
 
     Returns ``(report, uncorrected_perceived)``. The prefiltered image is judged against the
-    scaled target it aims at, the uncorrected one against the target; both over
-    :func:`judged_cells`. ``objective`` is the mean squared residual over all cells. ``flags``
-    names the ill-posed regimes the display and eye are in (:func:`vcsim.regime.regime_flags`).
+    scaled target it aims at (Eq. 7.4), the uncorrected one against the target; both over
+    :func:`vcsim.projection.judged_cells`. ``objective`` is the mean squared residual over all
+    cells. ``flags`` names the ill-posed regimes the display and eye are in
+    (:func:`vcsim.regime.regime_flags`).
     """
     mask = judged_cells(P)
     shown = P.apply(uncorrected_pattern(target, P.cfg.mask.pixels_per_pinhole)).astype(np.float64)
     corrected = {"objective": result.objective, **metrics.report(result.perceived, result.goal, mask),
                  "iterations": result.iterations, "seconds": result.seconds}
-    uncorrected = {"objective": float(np.mean((shown - target) ** 2)),
-                   **metrics.report(shown, target, mask), "iterations": 0, "seconds": 0.0}
+    uncorrected = _judged(shown, target, mask, iterations=0, seconds=0.0)
     return {**corrected, "flags": regime_flags(P.cfg), "uncorrected": uncorrected}, shown
+
+
+@dataclass
+class MethodOutcome:
+    """What :func:`solve_method` produced.
+
+    ``display``: what ``pattern`` is (a panel pattern behind the mask, or an image for a
+    conventional display, or the sum of multilayer images); ``perceived``: what the eye sees of
+    it; ``layers``: the multilayer images (else empty); ``report``: metrics of the result and of
+    ``uncorrected`` (the target shown as is), iterations, seconds, regime ``flags``.
+    """
+
+    method: str
+    display: str
+    pattern: np.ndarray
+    perceived: np.ndarray
+    report: dict
+    layers: list[np.ndarray] = field(default_factory=list)
+
+
+def solve_method(cfg: DisplayConfig, target: np.ndarray, method: str = "fast", *, bias: float = 0.0,
+                 layers: int = 2, virtual: bool = False, partition: str = "winner-take-all",
+                 threshold: float = 0.05, snr: float = 100.0, iterations: int | None = None,
+                 negative_light: bool = False, progress: bool = False) -> MethodOutcome:
+    """Solve ``target`` (light-field resolution, linear, [0, 1]) for ``cfg`` by ``method``.
+
+    Parameters
+    ----------
+    cfg : the display and eye.
+    target : (h, w[, 3]) array at the light-field resolution.
+    method : one of :data:`SOLVE_METHODS`: ``fast``/``lbfgsb`` (light-field prefilter, Eq. 7.4),
+        ``predistortion`` (Pamplona et al. 2012), ``inverse``/``wiener``/``richardson-lucy``/
+        ``gradient-prior`` (single-layer prefilter, Eqs. 4.2-4.4), ``multilayer`` (ch. 5).
+    bias : bias b of Eq. 7.4 (light-field prefilter only).
+    layers, virtual, partition : multilayer: layer count, virtual layers (thesis 6.1.3),
+        frequency partition (Eq. 5.11 ``winner-take-all`` or Eqs. 5.14-5.15 ``fractional``).
+    threshold : floor on |MTF| of the inverse filter and multilayer (Eq. 4.2).
+    snr : Wiener signal-to-noise ratio (Eq. 4.4).
+    iterations : Richardson-Lucy / gradient-prior iterations (default :data:`DEFAULT_ITERATIONS`).
+    negative_light : single-layer / multilayer: skip the min-max normalisation (Eq. 4.5).
+
+    Returns
+    -------
+    :class:`MethodOutcome`, judged on :func:`vcsim.projection.judged_cells` of ``cfg``.
+    """
+    if method not in SOLVE_METHODS:
+        raise VcsimError(f"unknown method {method!r} (known: {', '.join(SOLVE_METHODS)})")
+    if negative_light and method not in LAYERED_METHODS:
+        raise VcsimError("negative light applies to the single-layer and multilayer methods only")
+    if bias != 0 and method not in METHODS:
+        raise VcsimError(f"a bias applies to light-field prefiltering ({', '.join(METHODS)}), not {method}")
+    if layers < 1:
+        raise VcsimError(f"a multilayer display needs at least 1 layer (got {layers})")
+    if iterations is not None and iterations < 1:
+        raise VcsimError(f"iterations must be >= 1 (got {iterations})")
+    if method in LAYERED_METHODS:
+        return _solve_layered(cfg, target, method, layers=layers, virtual=virtual, partition=partition,
+                              threshold=threshold, snr=snr, iterations=iterations, negative_light=negative_light)
+    P = LightFieldProjection(cfg)
+    judged_cells(P)                                   # refuse a display too small to judge, before solving
+    if method == "predistortion":
+        from vcsim.solvers.predistortion import solve_predistortion
+        result = solve_predistortion(P, target)
+    else:
+        result = solve(P, target, bias=bias, method=method, progress=progress)
+    report, _ = evaluate(P, result, target)
+    display = (f"light-field display: a {cfg.panel.width_px}x{cfg.panel.height_px} panel pattern behind the "
+               f"pinhole mask ({cfg.mask.pixels_per_pinhole}x{cfg.mask.pixels_per_pinhole} views per pinhole)")
+    return MethodOutcome(method, display, result.pattern, result.perceived,
+                         {"method": method, "display": display, **report})
+
+
+def _solve_layered(cfg: DisplayConfig, target: np.ndarray, method: str, *, layers: int, virtual: bool,
+                   partition: str, threshold: float, snr: float, iterations: int | None,
+                   negative_light: bool) -> MethodOutcome:
+    """The conventional-display and multilayer methods (thesis chs. 4-5), judged like Eq. 7.4's."""
+    from vcsim.solvers.singlelayer import blur_diameter_px, perceived, solve_conventional
+    h, w = cfg.lightfield_height, cfg.lightfield_width
+    mask = judged_cells(cfg)
+    blur = blur_diameter_px(cfg)
+    images: list[np.ndarray] = []
+    extra: dict = {}
+    if method == "multilayer":
+        from vcsim.solvers.multilayer import solve_multilayer
+        result = solve_multilayer(cfg, target, n_layers=layers, virtual=virtual, partition=partition,
+                                  threshold=threshold, negative_light=negative_light)
+        images = list(result.layers)
+        kind = "virtual layers synthesised by the light-field display" if virtual else "physical emissive layers"
+        display = (f"multilayer display: {layers} {kind} at "
+                   f"{', '.join(f'{layer.distance_mm:.1f}' for layer in result.stack)} mm from the eye, each a "
+                   f"{w}x{h} image at the light-field resolution (angular pitch of {cfg.pinhole_pitch_mm:g} mm "
+                   f"at {cfg.eye.distance_mm:g} mm); not a panel pattern")
+        pattern, used = np.sum(images, axis=0), 0
+        extra["layers_mm"] = [layer.distance_mm for layer in result.stack]
+    else:
+        used = iterations or (DEFAULT_ITERATIONS if method in ("richardson-lucy", "gradient-prior") else 0)
+        options = {"threshold": threshold, "snr": snr, "negative_light": negative_light}
+        if used:
+            options["iterations"] = used
+        result = solve_conventional(cfg, target, method, **options)
+        display = (f"conventional display: a {w}x{h} image at the light-field resolution (pixel pitch "
+                   f"{cfg.pinhole_pitch_mm:g} mm), shown without a mask; not a panel pattern")
+        pattern = result.pattern
+    seen, shown = result.perceived, perceived(target, blur)
+    report = {"method": method, "display": display, "blur_px": blur,
+              **_judged(seen, target, mask, iterations=used, seconds=result.seconds),
+              "flags": list(result.flags),
+              "uncorrected": _judged(shown, target, mask, iterations=0, seconds=0.0), **extra}
+    return MethodOutcome(method, display, pattern, seen, report, images)
 
 
 def side_by_side(path: Path, panels: list[tuple[str, np.ndarray]]) -> None:
@@ -62,27 +181,12 @@ def side_by_side(path: Path, panels: list[tuple[str, np.ndarray]]) -> None:
     plt.close(fig)
 
 
-@contextlib.contextmanager
-def staged_output(out: Path):
-    """Yield a temporary folder beside ``out``; on success it replaces ``out``, on failure it goes.
-
-    So a failing run leaves nothing half-written (and an old ``out`` untouched).
-    """
-    staging = Path(tempfile.mkdtemp(prefix=".vcsim-", dir=out.parent if out.parent.exists() else None))
-    try:
-        yield staging
-        if out.exists():
-            shutil.rmtree(out)
-        staging.rename(out)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-
-
 def write_demo(cfg: DisplayConfig, target_name: str, out: Path, bias: float = 0.0) -> dict:
     """Solve ``cfg`` for a built-in target; write every image, a side-by-side PNG and metrics.
 
-    Everything is written to a temporary folder first and moved into place at the end, so a
-    failure leaves nothing half-written.
+    ``out`` must have been claimed (:func:`vcsim.outputs.claim_folder`): everything is written
+    to a temporary folder first and moved into place at the end, so a failure leaves nothing
+    half-written.
     """
     P = LightFieldProjection(cfg)
     target = make_target(target_name, cfg.lightfield_width, cfg.lightfield_height)
@@ -92,7 +196,7 @@ def write_demo(cfg: DisplayConfig, target_name: str, out: Path, bias: float = 0.
                "geometry": geometry_report(cfg),
                "prefiltered": {k: v for k, v in report.items() if k != "uncorrected"},
                "uncorrected": report["uncorrected"]}
-    with staged_output(Path(out)) as staging:
+    with staged_folder(Path(out)) as staging:
         images = {"target": target, "pattern": result.pattern, "perceived": result.perceived,
                   "uncorrected": shown}
         for name, image in images.items():
@@ -104,5 +208,5 @@ def write_demo(cfg: DisplayConfig, target_name: str, out: Path, bias: float = 0.
             (f"uncorrected: {u['psnr_db']:.1f} dB, contrast {u['contrast']:.2f}", shown),
             (f"prefiltered: {c['psnr_db']:.1f} dB, contrast {c['contrast']:.2f}", result.perceived),
         ])
-        (staging / "metrics.json").write_text(json.dumps(summary, indent=2))
+        (staging / "metrics.json").write_text(json_text(summary))
     return summary

@@ -9,17 +9,38 @@ come back in task order, so a sweep's output does not depend on where it ran.
 the solved patterns at many eye positions) opens one :class:`Sweep` and calls :meth:`Sweep.map`
 per stage, so a local cluster starts once; ``shared`` data (the solved patterns) are sent to the
 workers once, not once per task.
+
+Every task runs with BLAS and OpenMP held to one thread (:func:`one_thread`), the limit a Dask
+worker process starts with, so that a task gives the same bits inline, on a local cluster of any
+size and on any worker: LAPACK's rounding depends on its thread count (e.g. the conditioning
+figure's ``eigvalsh``). The operator and the fast solver use no BLAS at all, and their threaded
+row blocks are independent rows, so they are bit-identical for any thread count anyway.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from functools import partial
+
+from threadpoolctl import threadpool_limits
 
 from vcsim.errors import VcsimError
 from vcsim.progress import progress_bar
 
 INLINE = "inline"
+
+
+def one_thread(func: Callable, *args):
+    """``func(*args)`` with BLAS and OpenMP limited to one thread, as in a Dask worker process.
+
+    ``LocalCluster`` (and ``dask worker``) start workers with ``OMP_NUM_THREADS``,
+    ``MKL_NUM_THREADS`` and ``OPENBLAS_NUM_THREADS`` set to 1; this gives the inline path and any
+    worker started otherwise the same limit. The limit is per process: a worker running several
+    tasks at once in threads may lift it when one of them ends (ours run one task at a time).
+    """
+    with threadpool_limits(limits=1):
+        return func(*args)
 
 
 class Sweep:
@@ -69,13 +90,14 @@ class Sweep:
             if self.client is None or not items:
                 results = []
                 for item in items:
-                    results.append(func(item, *extra))
+                    results.append(one_thread(func, item, *extra))
                     bar.update()
                 return results
             from dask.distributed import as_completed
             if extra:
                 extra = (self.client.scatter([shared], broadcast=True)[0],)    # one object, not its parts
-            futures = self.client.map(func, items, *[[e] * len(items) for e in extra], pure=False)
+            futures = self.client.map(partial(one_thread, func), items, *[[e] * len(items) for e in extra],
+                                      pure=False)
             for _ in as_completed(futures):
                 bar.update()
             return self.client.gather(futures)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import skimage.data
-from skimage.transform import resize
+import skimage.transform
 
+from vcsim import memory
 from vcsim.errors import VcsimError
 from vcsim.imageio import srgb_to_linear
 
@@ -19,7 +22,7 @@ def _photo(loader):
         keep_cols = min(cols, round(rows * width / height))
         r0, c0 = (rows - keep_rows) // 2, (cols - keep_cols) // 2
         image = image[r0:r0 + keep_rows, c0:c0 + keep_cols]
-        return np.clip(resize(image, (height, width), anti_aliasing=True), 0, 1)
+        return np.clip(skimage.transform.resize(image, (height, width), anti_aliasing=True), 0, 1)
     return make
 
 
@@ -48,7 +51,28 @@ def make_target(name: str, width: int, height: int) -> np.ndarray:
     """A built-in target by name, at width x height light-field cells."""
     if name not in TARGETS:
         raise VcsimError(f"unknown built-in target {name!r} (known: {', '.join(TARGETS)})")
+    memory.require(64.0 * width * height, f"a {width}x{height} target image")
     return TARGETS[name](width, height)
+
+
+def read_target(spec: str, width: int, height: int, resize: bool = False) -> np.ndarray:
+    """A target for a ``width`` x ``height`` light field: a built-in name or an image file.
+
+    An image of another size is an error unless ``resize`` (anti-aliased resampling).
+    """
+    from vcsim.imageio import check_radiance, read_image
+    if spec in TARGETS and not Path(spec).exists():
+        return make_target(spec, width, height)
+    if not Path(spec).exists():
+        raise VcsimError(f"target {spec!r} is neither a built-in target ({', '.join(TARGETS)}) nor an image file")
+    target = check_radiance(read_image(spec), f"target {spec}")
+    if target.shape[:2] != (height, width):
+        if not resize:
+            raise VcsimError(f"target {spec} is {target.shape[1]}x{target.shape[0]} but the light field "
+                             f"is {width}x{height} (resampling was not asked for)")
+        target = np.clip(skimage.transform.resize(target, (height, width) + target.shape[2:],
+                                                  anti_aliasing=True), 0, 1)
+    return target
 
 
 def gratings(width: int, height: int, periods=(2, 3, 4, 6)) -> np.ndarray:

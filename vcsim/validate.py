@@ -13,49 +13,51 @@ Each is compared with the analytic prediction (of the same config, or of a delib
 ``model`` of the hardware, to measure what a modelling shortcut costs): the operator of the same config
 (:class:`vcsim.projection.LightFieldProjection`), and for the conventional display the operator
 of a fully open mask with a vanishing gap (:func:`conventional_config`), which is the thin-lens
-blur of a plain screen. Metrics (Michelson contrast, PSNR, SSIM) are taken over the interior
-cells against the target (the prefiltered image against the target lifted by the bias, which is
-what Eq. 7.4 aims at). ``agreement_psnr_db`` is the PSNR between the rendered and the predicted
-perceived image; ``noise_floor_psnr_db`` = 10 log10(1 / mean cell variance) is what it would be
-if the model were exact and only the render's noise remained.
+blur of a plain screen. Metrics (Michelson contrast -- the seed's --, RMS contrast, PSNR, SSIM,
+FLIP) are taken over the interior cells against the target (the prefiltered image against the
+target lifted by the bias, which is what Eq. 7.4 aims at). ``agreement_psnr_db`` is the PSNR
+between the rendered and the predicted perceived image; ``noise_floor_psnr_db`` = 10 log10(1 /
+mean cell variance) is what it would be if the model were exact and only the render's noise
+remained.
+
+Agreement within the noise is decided per cell, by the test ``vcsim regress`` uses
+(:func:`vcsim.metrics.cell_z_test`): z = (rendered - predicted) / sqrt(variance), with the
+variance estimated from the render's P independent passes (so z is Student-t with P - 1 degrees
+of freedom), Sidak-corrected over the interior cells. ``convergence`` replays the passes
+(accumulating 1, 2, 4, ... of them) to show agreement and noise floor against the samples.
+:func:`write_validation` writes the images, ``metrics.json``, ``report.html``
+(:mod:`vcsim.validation_report`) and, on request, a JUnit XML file (:mod:`vcsim.junit`).
 """
 
 from __future__ import annotations
 
-import html
-import json
 import math
+import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
 
-from vcsim import metrics
+from vcsim import __version__, metrics
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
 from vcsim.imageio import write_exr, write_png
 from vcsim.optics import geometry_report
-from vcsim.projection import LightFieldProjection
+from vcsim.outputs import json_text, staged_folder
+from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.regime import regime_flags
-from vcsim.render.holes import render_through_holes
-from vcsim.render.photo import render_photograph
-from vcsim.report import judged_cells, staged_output
+from vcsim.render import DEFAULT_SAMPLES, ESTIMATORS, render_perceived
+from vcsim.render.scene import exposure
 from vcsim.solvers import solve, uncorrected_pattern
 
 CASES = ("conventional", "uncorrected", "prefiltered")
-CONVENTIONAL_GAP_MM = 1e-9
+CONVENTIONAL_GAP_MM = 1e-3   # 1 um, the smallest gap a config holds: it shifts a landing point by < 0.2 um
 
 
 def conventional_config(cfg: DisplayConfig) -> DisplayConfig:
-    """The same panel and eye without a mask: fully open holes and a vanishing air gap."""
+    """The same panel and eye without a mask: fully open holes and a vanishing (1 um) air gap."""
     return (cfg.replace("mask", pinhole_size_mm=cfg.pinhole_pitch_mm, pinhole_shape="square")
                .replace("spacer", gap_mm=CONVENTIONAL_GAP_MM, index=1.0))
-
-
-def check_sees_display(P: LightFieldProjection) -> None:
-    """Refuse an eye that sees nothing of the display (a white pattern would look black)."""
-    if float(P.apply(np.ones(P.pattern_shape, dtype=np.float32)).max()) <= 0:
-        raise VcsimError("the eye sees nothing of the display: no ray through the pupil and the mask "
-                         "reaches the panel (check eye.offset_*_mm and eye.distance_mm)")
 
 
 def noise_floor_psnr_db(variance: np.ndarray, mask: np.ndarray) -> float:
@@ -64,38 +66,110 @@ def noise_floor_psnr_db(variance: np.ndarray, mask: np.ndarray) -> float:
     return math.inf if mean_var <= 0 else 10 * math.log10(1.0 / mean_var)
 
 
-ESTIMATORS = ("holes", "film")
+# Independent passes per render: the per-cell variance is estimated from them, so z is Student t
+# with PASSES - 1 degrees of freedom; 16 keeps the Sidak threshold near 8 (8 passes: ~17, a test
+# without power) while each pass keeps an 8 x 8 stratified pupil at 1024 rays per cell.
+PASSES = 16
+EXACT_TOLERANCE = 1e-6   # a cell every ray saw alike (variance 0) agrees if it is this close (float32 sums)
 
 
-def render_perceived(cfg: DisplayConfig, pattern: np.ndarray, *, estimator: str = "holes", samples: int = 1024,
-                     seed: int = 0, passes: int = 8, conventional: bool = False, film_px_per_cell: int = 3,
-                     variant: str | None = None, progress: bool = True):
-    """The rendered perceived image by ``estimator``: ``holes`` (hole sampling, ``samples`` rays per
-    cell) or ``film`` (a path-traced photograph, ``samples`` samples per film pixel)."""
-    if estimator == "holes":
-        return render_through_holes(cfg, pattern, rays_per_cell=samples, seed=seed, passes=passes,
-                                    conventional=conventional, variant=variant, progress=progress)
-    if estimator == "film":
-        return render_photograph(cfg, pattern, spp=samples, seed=seed, passes=passes, conventional=conventional,
-                                 film_px_per_cell=film_px_per_cell, variant=variant, progress=progress)
-    raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+def convergence(pass_estimates: np.ndarray, predicted: np.ndarray, mask: np.ndarray,
+                samples_per_pass: int) -> list[dict]:
+    """Agreement and noise floor against samples, replaying a render's independent passes.
+
+    For n = 1, 2, 4, ... passes (and all of them): the mean of the first n passes against the
+    prediction (``agreement_rms``, ``agreement_psnr_db``) and the noise of an n-pass mean,
+    ``noise_rms`` = sqrt(mean over cells of s^2 / n), with s^2 the per-pass variance estimated
+    from all passes (so n = 1 has a noise floor too). An exact model's agreement follows the noise
+    floor down as 1 / sqrt(samples); a wrong one levels off at its own error.
+    """
+    passes = len(pass_estimates)
+    per_pass_var = pass_estimates.var(axis=0, ddof=1)
+    counts = sorted({2 ** k for k in range(passes.bit_length()) if 2 ** k <= passes} | {passes})
+    out = []
+    for n in counts:
+        mean = pass_estimates[:n].mean(axis=0)
+        mse = float(np.mean((mean[mask] - predicted[mask]) ** 2))
+        noise = float(np.mean(per_pass_var[mask])) / n
+        out.append({"passes": n, "samples": n * samples_per_pass,
+                    "agreement_rms": math.sqrt(mse), "agreement_psnr_db": _db(mse),
+                    "noise_rms": math.sqrt(noise), "noise_floor_psnr_db": _db(noise)})
+    return out
+
+
+def _contrasts(image: np.ndarray, mask: np.ndarray) -> dict:
+    """RMS contrast and the RMS contrast per octave band (:func:`vcsim.metrics.band_contrast`)."""
+    return {"rms_contrast": metrics.rms_contrast(image, mask),
+            "band_contrast": metrics.band_contrast(image, mask).tolist()}
+
+
+def _db(mse: float) -> float:
+    return math.inf if mse <= 0 else -10 * math.log10(mse)
+
+
+Z_HISTOGRAM_LIMIT = 8.0
+Z_HISTOGRAM_BINS = 64
+
+
+def z_histogram(z: np.ndarray, mask: np.ndarray, limit: float = Z_HISTOGRAM_LIMIT,
+                bins: int = Z_HISTOGRAM_BINS) -> dict:
+    """Histogram of the tested cells' z on [-limit, limit] (cells beyond it counted apart)."""
+    values = z[mask]
+    counts, edges = np.histogram(values, bins=bins, range=(-limit, limit))
+    return {"edges": edges.tolist(), "counts": counts.tolist(), "below": int(np.sum(values < -limit)),
+            "above": int(np.sum(values > limit))}
+
+
+def software_versions() -> dict:
+    """Versions of vcsim, Mitsuba, Dr.Jit, NumPy and Python."""
+    import platform
+
+    import drjit
+    import mitsuba
+    return {"vcsim": __version__, "mitsuba": mitsuba.__version__, "drjit": drjit.__version__,
+            "numpy": np.__version__, "python": platform.python_version()}
+
+
+def git_commit(folder: Path | None = None) -> dict | None:
+    """``{"commit", "dirty"}`` of the git work tree holding ``folder`` (default: vcsim's own
+    package folder), or None when it is not in one (an installed package) or git is missing."""
+    folder = Path(folder or Path(__file__).parent)
+
+    def git(*args):
+        return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=10,
+                              check=True).stdout.strip()
+    try:
+        if git("rev-parse", "--is-inside-work-tree") != "true":
+            return None
+        return {"commit": git("rev-parse", "HEAD"),
+                "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConfig | None = None,
-                   estimator: str = "holes", samples: int = 1024, seed: int = 0, bias: float = 0.0,
-                   variant: str | None = None, film_px_per_cell: int = 3, progress: bool = True) -> dict:
+                   estimator: str = "holes", samples: int | None = None, seed: int = 0, bias: float = 0.0,
+                   variant: str | None = None, film_px_per_cell: int = 3, progress: bool = True,
+                   passes: int = PASSES) -> dict:
     """Solve, render the three cases, predict them; return images and metrics (see module doc).
 
     ``cfg`` is the hardware that is rendered; ``model`` (default: the same) is what the analytic
     side believes, for the solve and the predictions: e.g. the seed's air-gap model of an
-    acrylic spacer.
+    acrylic spacer. ``samples`` (default :data:`DEFAULT_SAMPLES` of the estimator) are split
+    over ``passes`` independent passes. Every case also gets its photograph (``*_photo``: the film estimator's film,
+    or with hole sampling the display area's photograph binned from the same rays), its per-cell
+    z map (``*_z``, NaN outside the judged cells) and FLIP error map against the reference
+    (``*_flip``). Returns ``{"images", "metrics", "judged"}`` (``judged``: the interior cells).
     """
+    started = time.perf_counter()
+    if estimator not in ESTIMATORS:
+        raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+    samples = DEFAULT_SAMPLES[estimator] if samples is None else samples
     model = model or cfg
     if (model.panel, model.lightfield_width, model.lightfield_height) != (cfg.panel, cfg.lightfield_width,
                                                                            cfg.lightfield_height):
         raise VcsimError("the model and the rendered hardware must share the panel and the light-field grid")
     P = LightFieldProjection(model)
-    check_sees_display(P)
     P_conv = LightFieldProjection(conventional_config(model))
     result = solve(P, target, bias=bias, progress=progress)
     shown = uncorrected_pattern(target, cfg.mask.pixels_per_pinhole)
@@ -103,72 +177,93 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
              "uncorrected": (shown, P, False, target),
              "prefiltered": (result.pattern, P, False, result.goal)}
     mask = judged_cells(P)
+    ppd = metrics.pixels_per_degree(cfg.pinhole_pitch_mm, cfg.eye.distance_mm)
     images, summary = {"target": target, "pattern": result.pattern}, {}
     for offset, (name, (pattern, operator, conventional, reference)) in enumerate(cases.items()):
-        photo = render_perceived(cfg, pattern, estimator=estimator, samples=samples,
+        photo = render_perceived(cfg, pattern, estimator=estimator, samples=samples, passes=passes,
                                  seed=seed * len(CASES) + offset, conventional=conventional,
-                                 film_px_per_cell=film_px_per_cell, variant=variant, progress=progress)
+                                 film_px_per_cell=film_px_per_cell, variant=variant, progress=progress,
+                                 holes_film=True)
         predicted = operator.apply(pattern).astype(np.float64)
-        if photo.film is not None:
-            images[f"{name}_photo"] = photo.film
-        images.update({f"{name}_rendered": photo.perceived, f"{name}_predicted": predicted,
-                       f"{name}_variance": photo.variance})
+        rendered = photo.perceived
+        test = metrics.cell_z_test(rendered, predicted, photo.variance, mask, dof=photo.passes - 1,
+                                   exact_tolerance=EXACT_TOLERANCE)
+        tested = mask & ~np.isnan(test.z)
+        flip_rendered = metrics.flip_error_map(np.clip(rendered, 0, 1), reference, mask, ppd)
+        flip_predicted = metrics.flip_error_map(np.clip(predicted, 0, 1), reference, mask, ppd)
+        images.update({f"{name}_photo": photo.film, f"{name}_rendered": rendered, f"{name}_predicted": predicted,
+                       f"{name}_variance": photo.variance, f"{name}_z": test.z, f"{name}_flip": flip_rendered})
+        mse = float(np.mean((rendered[mask] - predicted[mask]) ** 2))
+        noise = float(np.mean(photo.variance[mask]))
         summary[name] = {
-            "rendered": metrics.report(photo.perceived, reference, mask),
-            "predicted": metrics.report(predicted, reference, mask),
-            "agreement_psnr_db": metrics.psnr_db(photo.perceived, predicted, mask),
+            "rendered": {**metrics.report(rendered, reference, mask), **_contrasts(rendered, mask),
+                         "flip_error": float(np.nanmean(flip_rendered))},
+            "predicted": {**metrics.report(predicted, reference, mask), **_contrasts(predicted, mask),
+                          "flip_error": float(np.nanmean(flip_predicted))},
+            "reference": {"contrast": metrics.michelson_contrast(reference, mask), **_contrasts(reference, mask)},
+            "agreement_psnr_db": metrics.psnr_db(rendered, predicted, mask),
             "noise_floor_psnr_db": noise_floor_psnr_db(photo.variance, mask),
+            "model_error_rms": math.sqrt(max(0.0, mse - noise)),
+            "z_test": {**test.summary(), "sidak_level": test.level, "z_threshold": test.z_threshold,
+                       "dof": test.dof, "untested": test.untested, "max_abs_z": float(np.max(np.abs(test.z[tested]))),
+                       "z_std": float(np.std(test.z[tested]))},
+            "z_histogram": z_histogram(test.z, tested),
+            "convergence": convergence(photo.pass_estimates, predicted, mask, photo.spp // photo.passes),
+            "photo": {"source": "film" if estimator == "film" else "hole sampling",
+                      "shape": list(photo.film.shape), "exposure": exposure(cfg, conventional)},
             "render_seconds": photo.seconds,
         }
-    summary.update({"config": cfg.name, "model": model.to_dict(), "hardware": cfg.to_dict(), "estimator": estimator,
-                    ("rays_per_cell" if estimator == "holes" else "spp"): photo.spp, "seed": seed, "bias": bias, "variant": photo.variant,
+    summary.update({"cases": list(CASES), "config": cfg.name, "model": model.to_dict(), "hardware": cfg.to_dict(),
+                    "estimator": estimator,
+                    ("rays_per_cell" if estimator == "holes" else "spp"): photo.spp, "passes": photo.passes,
+                    "seed": seed, "bias": bias, "variant": photo.variant, "judged_cells": int(mask.sum()),
+                    "flip_ppd": ppd, "band_edges_cycles_per_cell": list(metrics.OCTAVE_EDGES),
+                    "band_edges_cycles_per_degree": [f * ppd for f in metrics.OCTAVE_EDGES],
                     "solve": {"iterations": result.iterations, "seconds": result.seconds},
-                    "geometry": geometry_report(cfg), "flags": regime_flags(cfg)})
-    return {"images": images, "metrics": summary}
+                    "geometry": geometry_report(cfg), "flags": regime_flags(cfg),
+                    "model_geometry": geometry_report(model) if model.to_dict() != cfg.to_dict() else None,
+                    "versions": software_versions(), "seconds": time.perf_counter() - started})
+    commit = git_commit()
+    if commit is not None:
+        summary["git"] = commit
+    if summary["model_geometry"] is None:
+        del summary["model_geometry"]
+    return {"images": images, "metrics": summary, "judged": mask}
 
 
-def _html_report(metrics_data: dict, cfg: DisplayConfig, images: dict) -> str:
-    rows = []
-    for name in CASES:
-        m = metrics_data[name]
-        for kind in ("rendered", "predicted"):
-            r = m[kind]
-            rows.append(f"<tr><td>{name}</td><td>{kind}</td><td>{r['contrast']:.3f}</td><td>{r['psnr_db']:.2f}</td>"
-                        f"<td>{r['ssim']:.3f}</td>"
-                        + (f"<td rowspan=2>{m['agreement_psnr_db']:.2f}</td><td rowspan=2>{m['noise_floor_psnr_db']:.2f}"
-                           f"</td>" if kind == "rendered" else "") + "</tr>")
-    kinds = [kind for kind in ("photo", "rendered", "predicted") if f"conventional_{kind}" in images]
-    heads = {"photo": "photograph", "rendered": "rendered perceived", "predicted": "predicted perceived"}
-    grid = "".join(
-        f"<tr><th>{name}</th>" + "".join(f'<td><img src="{name}_{kind}.png" title="{name} {kind}"></td>'
-                                         for kind in kinds) + "</tr>"
-        for name in CASES)
-    samples = (f"hole sampling, {metrics_data['rays_per_cell']} rays per cell" if "rays_per_cell" in metrics_data
-               else f"path-traced photographs, {metrics_data['spp']} spp")
-    g = metrics_data["geometry"]
-    return f"""<!doctype html><html><head><meta charset="utf-8"><title>vcsim validation: {html.escape(cfg.name)}</title>
-<style>body{{font-family:sans-serif;margin:2em}} td,th{{padding:4px 8px;text-align:center}}
-img{{width:260px;image-rendering:pixelated}} table{{border-collapse:collapse}} .m td{{border:1px solid #ccc}}</style></head>
-<body><h1>vcsim validation: {html.escape(cfg.name or 'display')}</h1>
-<p>{g['views_in_pupil']:.3f} views in the pupil, {g['defocus_diopters']:.3f} D of defocus; Mitsuba {html.escape(metrics_data['variant'])},
-{samples}, seed {metrics_data['seed']}, bias {metrics_data['bias']}. Metrics over interior cells against the target
-(prefiltered: against the target lifted by the bias, Eq. 7.4).</p>
-{"".join(f"<p><b>flag:</b> {html.escape(flag)}</p>" for flag in metrics_data["flags"])}
-<table><tr><th>target</th><th>solved panel pattern</th></tr>
-<tr><td><img src="target.png" title="target"></td><td><img src="pattern.png" title="panel pattern"></td></tr></table>
-<table><tr><th></th>{''.join(f"<th>{heads[k]}</th>" for k in kinds)}</tr>{grid}</table>
-<h2>Metrics</h2><table class="m"><tr><th>case</th><th>image</th><th>Michelson contrast</th><th>PSNR dB</th><th>SSIM</th>
-<th>agreement PSNR dB (rendered vs predicted)</th><th>noise floor PSNR dB</th></tr>{''.join(rows)}</table>
-<p>Numbers: <a href="metrics.json">metrics.json</a>.</p></body></html>
-"""
+def write_validation(out: Path, cfg: DisplayConfig, run: dict, junit: Path | None = None) -> None:
+    """Write EXR + PNG of every image, the report's charts, ``metrics.json`` and ``report.html``
+    (all or nothing); with ``junit``, also a JUnit XML file there, one test case per case
+    (:func:`vcsim.junit.validation_cases`), written after the folder is in place.
 
-
-def write_validation(out: Path, cfg: DisplayConfig, run: dict) -> None:
-    """Write EXR + PNG of every image, ``metrics.json`` and ``report.html`` (all or nothing)."""
-    with staged_output(out) as staging:
+    PNGs: target, pattern, rendered and predicted perceived images (sRGB-encoded) and the
+    photographs (scaled by 1 / exposure, so white is white); z, FLIP and variance maps are EXR
+    only, and shown as charts in the report.
+    """
+    from vcsim.validation_report import write_report
+    started = time.perf_counter()
+    metrics_data = run["metrics"]
+    with staged_folder(out) as staging:
         for name, image in run["images"].items():
             write_exr(staging / f"{name}.exr", image)
-            if not name.endswith("_variance"):
+            if name.endswith("_photo"):
+                exposure_ = metrics_data[name.removesuffix("_photo")]["photo"]["exposure"]
+                write_png(staging / f"{name}.png", image / exposure_)
+            elif not name.endswith(("_variance", "_z", "_flip")):
                 write_png(staging / f"{name}.png", image)
-        (staging / "metrics.json").write_text(json.dumps(run["metrics"], indent=2) + "\n")
-        (staging / "report.html").write_text(_html_report(run["metrics"], cfg, run["images"]))
+        write_report(staging, cfg, run)
+        metrics_data = {**metrics_data, "report_seconds": time.perf_counter() - started}
+        (staging / "metrics.json").write_text(json_text(metrics_data) + "\n")
+    if junit is not None:
+        from vcsim.junit import validation_cases, write_junit
+        write_junit(junit, f"vcsim validate {cfg.name or 'display'}", validation_cases(metrics_data),
+                    properties=_junit_properties(metrics_data))
+
+
+def _junit_properties(m: dict) -> dict:
+    props = {"config": m["config"], "estimator": m["estimator"], "samples": m.get("rays_per_cell", m.get("spp")),
+             "passes": m["passes"], "seed": m["seed"], "variant": m["variant"], "vcsim": m["versions"]["vcsim"],
+             "mitsuba": m["versions"]["mitsuba"], "drjit": m["versions"]["drjit"]}
+    if "git" in m:
+        props["git_commit"] = m["git"]["commit"]
+    return props

@@ -10,10 +10,10 @@ ours, regime flags), which :func:`make_figure` writes to ``out/NAME.json``.
 from __future__ import annotations
 
 import importlib
-import json
 from pathlib import Path
 
 from vcsim.errors import VcsimError
+from vcsim.outputs import json_text
 
 FIGURES = {
     "conditioning": "vcsim.figures.conditioning",
@@ -24,6 +24,7 @@ FIGURES = {
     "depth-range": "vcsim.figures.depth_range",
     "off-axis": "vcsim.figures.off_axis",
 }
+FIGURE_OUTPUTS = ("png", "csv", "json")     # each figure writes NAME.png, NAME.csv, NAME.json
 
 
 def figure_names(name: str) -> list[str]:
@@ -39,7 +40,6 @@ def make_figure(name: str, out: Path, *, config: str | None = None, overrides=()
                 quick: bool = False) -> dict:
     """Make one figure under ``out``; returns its summary (also written as ``out/NAME.json``)."""
     module = importlib.import_module(FIGURES[name])
-    out.mkdir(parents=True, exist_ok=True)
-    summary = module.make(out, config=config, overrides=list(overrides), scheduler=scheduler, quick=quick)
-    (out / f"{name}.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    summary = module.make(Path(out), config=config, overrides=list(overrides), scheduler=scheduler, quick=quick)
+    (Path(out) / f"{name}.json").write_text(json_text(summary) + "\n")
     return summary

@@ -19,13 +19,12 @@ perceived images reproduce the target equally well and their contrasts compare l
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from vcsim import metrics
 from vcsim.config import load_config
 from vcsim.figures.common import plt, write_figure
+from vcsim.optics import focus_for_blur
 from vcsim.sweep import map_tasks
 
 NAME = "blur-sweep"
@@ -38,21 +37,10 @@ THICKNESS_MM = 20.0          # multilayer thickness budget for the Eq. 5.12 sear
 THRESHOLD = 0.05             # floor on |MTF| shared by the single-layer and multilayer filters
 
 
-def focus_for_kernel(cfg, kernel_px: float) -> float:
-    """Focus distance (mm, behind the display) giving a circle of confusion of ``kernel_px`` light-field px."""
-    beta = kernel_px * cfg.pinhole_pitch_mm / cfg.eye.pupil_mm
-    if beta >= 1:
-        return math.inf
-    return cfg.eye.distance_mm / (1.0 - beta)
-
-
 def sized_config(config: str, overrides: list[str], pinholes: tuple[int, int] | None):
     """The display, cut to ``pinholes`` = (w, h) pinholes when given (same optics)."""
     cfg = load_config(config, overrides)
-    if pinholes is None:
-        return cfg
-    k = cfg.mask.pixels_per_pinhole
-    return cfg.replace("panel", width_px=k * pinholes[0], height_px=k * pinholes[1])
+    return cfg if pinholes is None else cfg.cropped(*pinholes)
 
 
 def compare_methods(task: dict) -> dict:
@@ -61,8 +49,7 @@ def compare_methods(task: dict) -> dict:
     ``task``: ``cfg`` (DisplayConfig), ``target`` (name), ``images`` (return perceived images).
     Returns contrasts, FLIP scores and PSNRs per method, flags, and optionally the images.
     """
-    from vcsim.projection import LightFieldProjection
-    from vcsim.report import judged_cells
+    from vcsim.projection import LightFieldProjection, judged_cells
     from vcsim.solvers import solve
     from vcsim.solvers.multilayer import PARTITIONS, layer_stack, prefilter_layers, search_separation
     from vcsim.solvers.predistortion import solve_predistortion
@@ -134,7 +121,7 @@ def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict
     pinholes = (24, 24) if quick else None
     base = sized_config(config, list(overrides), pinholes)
     kernels = [2.0, 5.0] if quick else [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]
-    tasks = [{"cfg": base.replace("eye", focus_mm=focus_for_kernel(base, k)), "target": TARGET}
+    tasks = [{"cfg": base.replace("eye", focus_mm=focus_for_blur(base, k)), "target": TARGET}
              for k in kernels]
     results = map_tasks(compare_methods, tasks, scheduler=scheduler, desc=NAME)
     rows = [[r["kernel_px"], r["methods"]["single-layer"]["contrast"], r["methods"]["multilayer"]["contrast"],

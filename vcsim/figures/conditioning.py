@@ -19,7 +19,7 @@ import scipy.linalg
 
 from vcsim.config import DisplayConfig, load_config
 from vcsim.figures.common import plt, write_figure
-from vcsim.optics import view_spacing_mm, views_in_pupil
+from vcsim.optics import focus_for_blur, view_spacing_mm, views_in_pupil
 from vcsim.projection import LightFieldProjection
 from vcsim.regime import VIEWS_ILL, VIEWS_MARGINAL, regime_flags
 from vcsim.sweep import map_tasks
@@ -36,9 +36,8 @@ SEED = {"sharp_drop_views": [1.1, 1.3], "slow_gains_past_views": [1.7, 1.9]}
 
 def point_config(cfg: DisplayConfig, views: float, kernel_px: float) -> DisplayConfig:
     """``cfg`` with the pupil giving ``views`` views and the focus giving a ``kernel_px`` blur kernel."""
-    pupil = views * view_spacing_mm(cfg)
-    beta = kernel_px * cfg.pinhole_pitch_mm / pupil            # |1 - d_o / d_f|, myopic side
-    return cfg.replace("eye", pupil_mm=pupil, focus_mm=cfg.eye.distance_mm / (1.0 + beta))
+    sized = cfg.replace("eye", pupil_mm=views * view_spacing_mm(cfg))
+    return sized.replace("eye", focus_mm=focus_for_blur(sized, kernel_px, myopic=True))
 
 
 def condition_task(spec) -> float:
@@ -63,7 +62,7 @@ def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict
     views = QUICK["views"] if quick else VIEWS
     kernels = QUICK["kernels"] if quick else KERNELS
     n, k = (QUICK["pinholes"] if quick else PINHOLES), base.mask.pixels_per_pinhole
-    cfg = base.replace("panel", width_px=n * k, height_px=n * k)
+    cfg = base.cropped(n)
     specs = [(cfg, v, kern) for kern in kernels for v in views]
     cond = np.array(map_tasks(condition_task, specs, scheduler=scheduler, desc="conditioning"))
     measured = [views_in_pupil(point_config(cfg, v, kern)) for _, v, kern in specs]

@@ -33,8 +33,7 @@ SEED = {"claim": "stacking projections for a range of viewing distances extends 
 def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict:
     cfg = load_config(config or DEFAULT_CONFIG, list(overrides))
     if quick:
-        n, k = QUICK_PINHOLES, cfg.mask.pixels_per_pinhole
-        cfg = cfg.replace("panel", width_px=n * k, height_px=n * k)
+        cfg = cfg.cropped(QUICK_PINHOLES)
     d0 = cfg.eye.distance_mm
     distances = d0 * np.linspace(0.6, 1.6, 9 if quick else 21)
     stack = d0 * np.array(STACK)

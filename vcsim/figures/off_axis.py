@@ -33,8 +33,7 @@ QUICK_PINHOLES = 32
 def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict:
     cfg = load_config(config or DEFAULT_CONFIG, list(overrides))
     if quick:
-        n, k = QUICK_PINHOLES, cfg.mask.pixels_per_pinhole
-        cfg = cfg.replace("panel", width_px=n * k, height_px=n * k)
+        cfg = cfg.cropped(QUICK_PINHOLES)
     zone, spacing, x0 = viewing_zone_mm(cfg), view_spacing_mm(cfg), cfg.eye.offset_x_mm
     span = 1.05 * zone
     offsets = np.linspace(0, span, 9) if quick else np.arange(0.0, math.ceil(span) + 1e-9, 1.0)

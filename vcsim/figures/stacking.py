@@ -3,7 +3,7 @@ a stack of eyes (:mod:`vcsim.solvers.stacked`), both judged at many eye position
 
 Stage 1 (two tasks): the solves. Stage 2 (one task per eye position): the perceived PSNR of each
 pattern there, against the scaled target (i + b)/(1 + b), over the interior cells of that eye's
-view (:func:`vcsim.report.judged_cells`), plus that eye's regime flags.
+view (:func:`vcsim.projection.judged_cells`), plus that eye's regime flags.
 """
 
 from __future__ import annotations
@@ -14,9 +14,8 @@ import numpy as np
 
 from vcsim import metrics
 from vcsim.config import DisplayConfig
-from vcsim.projection import LightFieldProjection
+from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.regime import regime_flags
-from vcsim.report import judged_cells
 from vcsim.solvers import scaled_target, solve_stacked
 from vcsim.sweep import Sweep
 from vcsim.targets import make_target

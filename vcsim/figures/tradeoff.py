@@ -19,9 +19,8 @@ from vcsim import metrics
 from vcsim.config import DisplayConfig, from_dict, load_config
 from vcsim.figures.common import plt, write_figure
 from vcsim.optics import views_in_pupil
-from vcsim.projection import LightFieldProjection
+from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.regime import regime_flags
-from vcsim.report import judged_cells
 from vcsim.solvers import solve
 from vcsim.sweep import map_tasks
 from vcsim.targets import make_target
@@ -64,8 +63,7 @@ def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict
     base = load_config(config or DEFAULT_CONFIG, list(overrides))
     ks, biases = (QUICK["ks"], QUICK["biases"]) if quick else (KS, BIASES)
     if quick:
-        n, k0 = QUICK["pinholes"], base.mask.pixels_per_pinhole
-        base = base.replace("panel", width_px=n * k0, height_px=n * k0)
+        base = base.cropped(QUICK["pinholes"])
     configs = [sampling_config(base, k) for k in ks]
     # one task per (k, bias): independent solves spread over the workers
     specs = [(c, (b,)) for c in configs for b in biases]

@@ -9,11 +9,11 @@ line instead of crashing.
 
 from __future__ import annotations
 
-from vcsim.errors import VcsimError
+from vcsim.errors import VcsimError, one_line
 
 VARIANTS = ("llvm_ad_rgb", "cuda_ad_rgb", "scalar_rgb")
 _LLVM_HINT = ("install a working LLVM (Debian: apt-get install libllvm19) or set DRJIT_LIBLLVM_PATH, "
-              "or pass --variant scalar_rgb")
+              "or use the scalar_rgb variant")
 
 
 MIN_LLVM = (17, 0, 0)
@@ -42,7 +42,12 @@ def use_variant(variant: str | None = None):
     try:
         import mitsuba as mi
     except ImportError as exc:
-        raise VcsimError(f"Mitsuba 3 is not installed ({exc}); pip install mitsuba") from None
+        if isinstance(exc.__context__, KeyboardInterrupt):      # Ctrl-C while Mitsuba loads
+            raise KeyboardInterrupt from None
+        import importlib.util
+        if importlib.util.find_spec("mitsuba") is None:
+            raise VcsimError("Mitsuba 3 is not installed; pip install mitsuba") from None
+        raise VcsimError(f"Mitsuba 3 is installed but failed to load: {one_line(exc)}") from None
     variant = variant or default_variant()
     if variant not in VARIANTS:
         raise VcsimError(f"unknown Mitsuba variant {variant!r} (known: {', '.join(VARIANTS)})")
@@ -54,3 +59,41 @@ def use_variant(variant: str | None = None):
         raise VcsimError(f"this Mitsuba build has no variant {variant} (it has: {', '.join(mi.variants())})")
     mi.set_variant(variant)
     return mi
+
+
+ESTIMATORS = ("holes", "film")
+DEFAULT_SAMPLES = {"holes": 1024, "film": 256}     # rays per cell; samples per film pixel
+
+
+def render_perceived(cfg, pattern, *, estimator: str = "holes", samples: int | None = None, seed: int = 0,
+                     passes: int = 8, conventional: bool = False, film_px_per_cell: int = 3,
+                     variant: str | None = None, progress: bool = True, holes_film: bool = False):
+    """The rendered perceived image of ``pattern`` on ``cfg`` by ``estimator``.
+
+    Parameters
+    ----------
+    cfg : DisplayConfig
+    pattern : panel-shaped array, linear radiance in [0, 1].
+    estimator : ``"holes"`` (hole sampling, :func:`vcsim.render.holes.render_through_holes`; ``samples``
+        rays per cell) or ``"film"`` (a path-traced photograph, :func:`vcsim.render.photo.render_photograph`;
+        ``samples`` per film pixel).
+    samples : default :data:`DEFAULT_SAMPLES` of the estimator.
+    seed, passes, conventional, film_px_per_cell, variant, progress : as the two renderers take them.
+    holes_film : hole sampling also bins its rays into the photograph of the display area at
+        ``film_px_per_cell``; the perceived image is the same either way.
+
+    Returns
+    -------
+    :class:`vcsim.render.photo.Photograph`
+    """
+    from vcsim.render.holes import render_through_holes
+    from vcsim.render.photo import render_photograph
+    if estimator not in ESTIMATORS:
+        raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+    samples = DEFAULT_SAMPLES[estimator] if samples is None else samples
+    if estimator == "holes":
+        return render_through_holes(cfg, pattern, rays_per_cell=samples, seed=seed, passes=passes,
+                                    conventional=conventional, variant=variant, progress=progress,
+                                    film_px_per_cell=film_px_per_cell if holes_film else None)
+    return render_photograph(cfg, pattern, spp=samples, seed=seed, passes=passes, conventional=conventional,
+                             film_px_per_cell=film_px_per_cell, variant=variant, progress=progress)

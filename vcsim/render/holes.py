@@ -15,7 +15,8 @@ included), and adds it to P's cell:
 with R rays per hole and T the photograph's exposure (:func:`vcsim.render.scene.exposure`) times
 (k p / s)^2: the sampling covers each hole's s x s bounding square, so what is left to normalise
 is the hole's share of that square (1 for square holes, pi/4 for round ones, whose corner rays
-the mask absorbs), the panel's fill factor and the spacer's Fresnel transmission. The pupil point is stratified: each hole's R rays per pass
+the mask absorbs), the panel's fill factor and the spacer's Fresnel transmission. The pupil point is stratified:
+each hole's R rays per pass
 (rounded up to a square, R = g^2) take one jittered sample in each cell of a g x g grid of the
 unit square, mapped to the disk by the concentric map. For a
 conventional display the "holes" are the whole cells. Unbiased against plain path tracing of the
@@ -29,19 +30,21 @@ import time
 
 import numpy as np
 
+from vcsim import memory
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
 from vcsim.progress import progress_bar
 from vcsim.render import use_variant
-from vcsim.render.photo import Photograph, check_pattern, pass_statistics
+from vcsim.render.photo import RAY_BYTES, Photograph, check_pattern, pass_statistics
 from vcsim.render.scene import exposure, loaded_scene
 
 MAX_RAYS_PER_LAUNCH = 1 << 23
 
 
 def _trace_holes(mi, scene, cfg: DisplayConfig, rows: np.ndarray, per_hole: int, seed: int,
-                 hole_mm: float) -> np.ndarray:
-    """Radiance summed per cell (h, w, 3) for ``per_hole`` rays through each hole in ``rows``."""
+                 hole_mm: float, sub: int = 1) -> np.ndarray:
+    """Radiance summed per cell (h, w, 3) for ``per_hole`` rays through each hole in ``rows``;
+    with ``sub`` > 1 per sub-cell (h sub, w sub, 3), ``sub`` x ``sub`` squares per cell."""
     import drjit as dr
     w, h, kp, eye = cfg.lightfield_width, cfg.lightfield_height, cfg.pinhole_pitch_mm, cfg.eye
     n = len(rows) * w * per_hole
@@ -65,8 +68,9 @@ def _trace_holes(mi, scene, cfg: DisplayConfig, rows: np.ndarray, per_hole: int,
     # ---- the ray's perceived position and its cell ----
     blur = 1.0 - eye.distance_mm / eye.focus_mm
     px, py = np.array(x - disk.x * blur), np.array(y - disk.y * blur)
-    c = np.floor((px + cfg.width_mm / 2) / kp).astype(np.int64)
-    r = np.floor((cfg.height_mm / 2 - py) / kp).astype(np.int64)
+    w, h = w * sub, h * sub
+    c = np.floor((px + cfg.width_mm / 2) / (kp / sub)).astype(np.int64)
+    r = np.floor((cfg.height_mm / 2 - py) / (kp / sub)).astype(np.int64)
     inside = (c >= 0) & (c < w) & (r >= 0) & (r < h)
     cell = (r * w + c)[inside]
     values = np.array(radiance).reshape(3, -1)[:, inside]
@@ -81,35 +85,55 @@ def rays_per_hole(rays_per_cell: int, passes: int) -> int:
 
 def render_through_holes(cfg: DisplayConfig, pattern: np.ndarray, *, rays_per_cell: int = 1024, seed: int = 0,
                          passes: int = 8, conventional: bool = False, variant: str | None = None,
-                         progress: bool = True) -> Photograph:
-    """Perceived image of ``pattern`` by hole sampling (see module doc); ``film`` is None.
+                         progress: bool = True, film_px_per_cell: int | None = None) -> Photograph:
+    """Perceived image of ``pattern`` by hole sampling (see module doc).
 
     ``rays_per_cell`` is split over ``passes`` independent passes (seeds ``seed * passes + p``),
     each rounded up to a square number of rays per hole;
     the variance is that of the mean over passes. Deterministic for a seed and variant.
+
+    ``film`` is None, or with ``film_px_per_cell`` = f the photograph of the display area that
+    the same rays estimate: each ray binned by its perceived position into an f x f grid of
+    squares per cell (exactly what a film pixel of the eye camera integrates, see
+    :class:`vcsim.render.scene.Film`), in the camera's radiance units (a white pattern gives the
+    exposure, :func:`vcsim.render.scene.exposure`). Its f x f block means are the perceived
+    image times the exposure. (The film estimator's film frames what the camera sees around the
+    display too; this one covers the display's cells only.)
     """
     check_pattern(cfg, pattern, passes)
+    if rays_per_cell < 1:
+        raise VcsimError(f"rays per cell must be >= 1 (got {rays_per_cell})")
+    per_pass = rays_per_hole(rays_per_cell, passes)
+    memory.require(RAY_BYTES * cfg.lightfield_width * per_pass,
+                   f"hole sampling at {per_pass} rays per pinhole per pass ({cfg.lightfield_width} pinholes a launch)")
     mi = use_variant(variant)
     if mi.variant().startswith("scalar"):
         raise VcsimError("hole sampling traces millions of rays at once and needs a vectorised Mitsuba variant "
-                         "(llvm_ad_rgb or cuda_ad_rgb); with scalar_rgb use --estimator film")
-    per_pass = rays_per_hole(rays_per_cell, passes)
+                         "(llvm_ad_rgb or cuda_ad_rgb); with scalar_rgb use the film estimator")
     hole_mm = cfg.pinhole_pitch_mm if conventional else cfg.mask.pinhole_size_mm
     transmission = exposure(cfg, conventional) * (cfg.pinhole_pitch_mm / hole_mm) ** 2
     rows_per_launch = max(1, MAX_RAYS_PER_LAUNCH // (cfg.lightfield_width * per_pass))
     chunks = np.array_split(np.arange(cfg.lightfield_height),
                             math.ceil(cfg.lightfield_height / rows_per_launch))
+    sub = film_px_per_cell or 1
+    if sub < 1:
+        raise VcsimError(f"film pixels per cell must be >= 1 (got {film_px_per_cell})")
+    h, w = cfg.lightfield_height, cfg.lightfield_width
     start = time.perf_counter()
-    estimates = []
+    estimates, film = [], None
     with loaded_scene(mi, cfg, pattern, conventional=conventional) as scene:
         bar = progress_bar(passes * len(chunks), "render (hole sampling)", enabled=progress)
         for p in range(passes):
             total = 0.0
             for k, rows in enumerate(chunks):
                 total = total + _trace_holes(mi, scene, cfg, rows, per_pass, (seed * passes + p) * len(chunks) + k,
-                                             hole_mm)
+                                             hole_mm, sub)
                 bar.update()
+            if film_px_per_cell is not None:        # the photograph: a running sum over passes
+                scaled = total * (sub * sub * exposure(cfg, conventional) / (per_pass * transmission * passes))
+                film = scaled if film is None else film + scaled
+                total = total.reshape(h, sub, w, sub, 3).sum(axis=(1, 3))
             estimates.append(total / (per_pass * transmission))
         bar.close()
-    return Photograph(film=None, spp=per_pass * passes, passes=passes, seconds=time.perf_counter() - start,
+    return Photograph(film=film, spp=per_pass * passes, passes=passes, seconds=time.perf_counter() - start,
                       variant=mi.variant(), **pass_statistics(np.stack(estimates), grey=pattern.ndim == 2))

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vcsim import memory
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
 from vcsim.imageio import check_radiance
@@ -30,13 +31,18 @@ from vcsim.render.scene import Film, exposure, film_for, loaded_scene
 class Photograph:
     """A rendered photograph and the perceived image it shows."""
 
-    film: np.ndarray | None   # (H, W, 3) linear radiance, mean over passes (None: hole sampling)
+    film: np.ndarray | None   # (H, W, 3) linear radiance, mean over passes (hole sampling: None, or
+                              # with film_px_per_cell the display area's photograph from the same rays)
     perceived: np.ndarray     # (h, w) or (h, w, 3), exposure-normalised
     variance: np.ndarray      # variance of each perceived cell's estimate (same shape)
     spp: int                  # samples per film pixel, or rays per cell for hole sampling
     passes: int
     seconds: float
     variant: str
+    pass_estimates: np.ndarray | None = None   # (passes, h, w[, 3]): each pass's perceived image
+
+
+RAY_BYTES = 160      # Dr.Jit memory per sample in flight (ray, sampler state, film accumulation)
 
 
 def overlap_weights(cell_edges: np.ndarray, pixel_edges: np.ndarray) -> np.ndarray:
@@ -66,9 +72,11 @@ def render_photograph(cfg: DisplayConfig, pattern: np.ndarray, *, spp: int = 64,
     """
     check_pattern(cfg, pattern, passes)
     if spp < passes:
-        raise VcsimError(f"--spp must be >= the number of passes ({passes}), got {spp}")
-    mi = use_variant(variant)
+        raise VcsimError(f"samples per pixel must be >= the number of passes ({passes}), got {spp}")
     film = film_for(cfg, film_px_per_cell)
+    memory.require(RAY_BYTES * film.width * film.height * (spp // passes),
+                   f"a {film.width}x{film.height} photograph at {spp // passes} samples per pixel per pass")
+    mi = use_variant(variant)
     scale = exposure(cfg, conventional)
     start = time.perf_counter()
     films = []
@@ -85,10 +93,12 @@ def render_photograph(cfg: DisplayConfig, pattern: np.ndarray, *, spp: int = 64,
 
 
 def pass_statistics(stack: np.ndarray, grey: bool) -> dict:
-    """Mean over independent passes and the variance of that mean, per cell (grey: mean of RGB)."""
+    """Mean over independent passes and the variance of that mean, per cell (grey: mean of RGB),
+    and the passes themselves (``pass_estimates``, for convergence studies)."""
     if grey:
         stack = stack.mean(axis=-1)
-    return {"perceived": stack.mean(axis=0), "variance": stack.var(axis=0, ddof=1) / len(stack)}
+    return {"perceived": stack.mean(axis=0), "variance": stack.var(axis=0, ddof=1) / len(stack),
+            "pass_estimates": stack}
 
 
 def check_pattern(cfg: DisplayConfig, pattern: np.ndarray, passes: int) -> None:

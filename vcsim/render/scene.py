@@ -32,6 +32,11 @@ Approximations: geometric optics (no diffraction at the 75 um holes), an ideal t
 RGB stripes together with a fill factor below 1 are not modelled (refused with a message). The
 scene file takes ``$pattern`` (the panel texture, :func:`panel_texture`, path relative to the XML
 file) and ``$spp`` as parameters: ``mitsuba -D pattern=my.exr -D spp=64 scene.xml``.
+
+The presets' scenes checked in under ``scenes/`` (:data:`CHECKED_IN_SCENES`,
+:func:`write_checked_in_scenes`) default ``$pattern`` to a texture of their own beside them,
+``NAME.pattern.exr``: the uncorrected ``camera`` target, so ``mitsuba scenes/NAME.xml`` renders
+as it is.
 """
 
 from __future__ import annotations
@@ -319,16 +324,29 @@ def write_scene(path: Path, cfg: DisplayConfig, *, pattern=None, conventional: b
     texture of ``pattern`` (when given) as ``texture_name``. Returns the files written."""
     from vcsim.imageio import write_exr
     path = Path(path)
+    files = scene_outputs(path, cfg, with_texture=pattern is not None, conventional=conventional,
+                          texture_name=texture_name)
     mesh = path.with_suffix(".mask.ply")
-    written = [path]
     path.write_text(scene_xml(cfg, conventional=conventional, film_px_per_cell=film_px_per_cell,
                               pattern=texture_name, spp=spp, mask_mesh=mesh.name))
-    if cfg.mask.pinhole_shape != "square" and not conventional:
+    if mesh in files:
         write_ply(mesh, *round_mask_mesh(cfg))
-        written.append(mesh)
     if pattern is not None:
-        written.append(write_exr(path.parent / texture_name, panel_texture(cfg, pattern), force=True))
-    return written
+        write_exr(path.parent / texture_name, panel_texture(cfg, pattern))
+    return files
+
+
+def scene_outputs(path, cfg: DisplayConfig, *, with_texture: bool = False, conventional: bool = False,
+                  texture_name: str = "pattern.exr") -> list[Path]:
+    """The files :func:`write_scene` writes for ``path``: the XML, the round-pinhole mask mesh
+    (round pinholes only) and the panel texture (when a pattern is given)."""
+    path = Path(path)
+    files = [path]
+    if cfg.mask.pinhole_shape != "square" and not conventional:
+        files.append(path.with_suffix(".mask.ply"))
+    if with_texture:
+        files.append(path.parent / texture_name)
+    return files
 
 
 @contextlib.contextmanager
@@ -339,3 +357,47 @@ def loaded_scene(mi, cfg: DisplayConfig, pattern, *, conventional: bool = False,
         xml = Path(tmp) / "scene.xml"
         write_scene(xml, cfg, pattern=pattern, conventional=conventional, film_px_per_cell=film_px_per_cell)
         yield mi.load_file(str(xml))
+
+
+# ---- the checked-in scenes ------------------------------------------------------------------
+
+CHECKED_IN_SCENES = {"ipod-touch4": ("ipod-touch4", []),
+                     "ipod-touch4-acrylic": ("ipod-touch4", ["spacer.index=1.49"]),
+                     "tablet-300ppi": ("tablet-300ppi", [])}
+DEFAULT_TARGET = "camera"
+
+
+def checked_in_config(name: str) -> DisplayConfig:
+    """The config of checked-in scene ``name`` (a key of :data:`CHECKED_IN_SCENES`)."""
+    from vcsim.config import load_config
+    preset, overrides = CHECKED_IN_SCENES[name]
+    return load_config(preset, overrides)
+
+
+def default_texture(cfg: DisplayConfig) -> np.ndarray:
+    """A checked-in scene's default panel texture: the uncorrected :data:`DEFAULT_TARGET`.
+
+    Without subpixels it is one texel per pinhole (grey): the panel's nearest-neighbour bitmap
+    spreads each over its pinhole's k x k pixels, which is exactly the uncorrected pattern, in a
+    k^2-times smaller file. With RGB stripes, the full panel texture of the uncorrected pattern.
+    """
+    from vcsim.solvers import uncorrected_pattern
+    from vcsim.targets import make_target
+    target = make_target(DEFAULT_TARGET, cfg.lightfield_width, cfg.lightfield_height)
+    if cfg.panel.subpixels == "none":
+        return target.astype(np.float32)
+    return panel_texture(cfg, uncorrected_pattern(target, cfg.mask.pixels_per_pinhole))
+
+
+def write_checked_in_scenes(folder) -> list[Path]:
+    """(Re-)write the checked-in scenes into ``folder``: ``NAME.xml``, whose ``$pattern`` defaults to
+    ``NAME.pattern.exr``, and that texture (:func:`default_texture`). Returns the files written."""
+    from vcsim.imageio import write_exr
+    folder = Path(folder)
+    written = []
+    for name in CHECKED_IN_SCENES:
+        cfg = checked_in_config(name)
+        texture = f"{name}.pattern.exr"
+        written += write_scene(folder / f"{name}.xml", cfg, texture_name=texture)
+        written.append(write_exr(folder / texture, default_texture(cfg)))
+    return written

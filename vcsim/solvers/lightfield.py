@@ -57,7 +57,7 @@ class SolveResult:
 def scaled_target(target: np.ndarray, bias: float) -> np.ndarray:
     """(i + b) / (1 + b): the target lifted by the bias b >= 0 (Eq. 7.4)."""
     if bias < 0 or not np.isfinite(bias):
-        raise VcsimError(f"--bias must be a finite number >= 0 (got {bias})")
+        raise VcsimError(f"the bias must be a finite number >= 0 (got {bias})")
     return (np.asarray(target, dtype=np.float64) + bias) / (1.0 + bias)
 
 
@@ -102,6 +102,12 @@ def _stalled(history: list[float], window: int, tol_db: float) -> bool:
     return len(history) > window and 10 * math.log10(history[-window - 1] / history[-1]) < tol_db
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """sum(a * b), summed by NumPy in float64 (pairwise, in a fixed order): the same bits whatever the
+    BLAS, its thread count or its CPU kernels (``np.vdot`` calls BLAS, whose kernels differ)."""
+    return float(np.sum(a * b, dtype=np.float64))
+
+
 def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int = 2000,
                stop_objective: float | None = None, progress: bool = False) -> SolveResult:
     """Preconditioned accelerated projected gradient with restart (see module docstring).
@@ -122,17 +128,18 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
     y, t = x.copy(), 1.0
     history = []
     bar = progress_bar(total=max_iter, desc="solve (fast)", enabled=progress)
-    for iteration in range(1, max_iter + 1):
+    for _ in range(max_iter):
         # ---- preconditioned gradient step at the extrapolated point, clipped to the box ----
         residual = P.apply(y) - target
         history.append(float(np.mean(residual.astype(np.float64) ** 2)))
         x_new = np.clip(y - step * (2 * P.adjoint(residual)), 0.0, 1.0)
         # ---- restart when momentum points uphill, else Nesterov extrapolation ----
-        if np.vdot(y - x_new, x_new - x) > 0:
+        moved = x_new - x
+        if _dot(y - x_new, moved) > 0:
             t, y = 1.0, x_new
         else:
             t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
-            y = x_new + ((t - 1.0) / t_new) * (x_new - x)
+            y = x_new + ((t - 1.0) / t_new) * moved
             t = t_new
         x = x_new
         bar.update(1)
@@ -140,7 +147,7 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
                                                  and history[-1] <= stop_objective):
             break
     bar.close()
-    return _finish(P, goal, x, iteration, start, "fast")
+    return _finish(P, goal, x, len(history), start, "fast")   # one history entry per iteration
 
 
 def solve_lbfgsb(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int = 15000,
@@ -180,7 +187,32 @@ METHODS = {"fast": solve_fast, "lbfgsb": solve_lbfgsb}
 
 def solve(P, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
           progress: bool = False, **options) -> SolveResult:
-    """Solve Eq. 7.4 for ``target`` (light-field resolution, linear, [0, 1]) by ``method``."""
+    """Solve Eq. 7.4, min ||(i + b)/(1 + b) - P l||^2 subject to 0 <= l <= 1, by ``method``.
+
+    Parameters
+    ----------
+    P : LightFieldProjection (or StackedProjection)
+        The operator from panel pixels to perceived cells.
+    target : (h, w) or (h, w, 3) array
+        The target i at the light-field resolution, linear radiance in [0, 1].
+    bias : float
+        The bias b >= 0 of Eq. 7.4 (lifts the target to trade contrast for fit).
+    method : ``"fast"`` or ``"lbfgsb"``
+        Accelerated projected gradient (FISTA, diagonally preconditioned) or SciPy's L-BFGS-B
+        (the seed's). Both stop when 10 iterations gained < 0.01 dB.
+    progress : bool
+        Show a progress bar on a terminal for solves over a second.
+
+    Returns
+    -------
+    SolveResult
+        ``pattern`` (panel-shaped, in [0, 1]), ``perceived`` = P l, ``goal`` = (i + b)/(1 + b),
+        ``objective`` (mean squared residual), ``iterations``, ``seconds``, ``method``.
+
+    References
+    ----------
+    Huang, thesis Eq. 7.4; Beck & Teboulle (2009), FISTA.
+    """
     if method not in METHODS:
         raise VcsimError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
     return METHODS[method](P, scaled_target(target, bias), progress=progress, **options)

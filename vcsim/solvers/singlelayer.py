@@ -211,17 +211,16 @@ def _gradient_prior(I, K, weight, alpha, iterations):
     KtI = np.conj(Kx) * I
     x = _ifft(KtI / (np.abs(Kx) ** 2 + weight * grad2))       # smooth start
     beta = weight
+    def shrink(v, tau):
+        mag = np.abs(v)
+        cut = tau if alpha == 1 else tau ** (2 - alpha) * np.maximum(mag, 1e-12) ** (alpha - 1)
+        return np.sign(v) * np.maximum(mag - cut, 0.0)
+
     for _ in range(max(int(iterations), 1)):
         X = _fft(x)
         vx, vy = _ifft(Dxx * X), _ifft(Dyy * X)
         tau = weight / (2.0 * beta)
-
-        def shrink(v):
-            mag = np.abs(v)
-            cut = tau if alpha == 1 else tau ** (2 - alpha) * np.maximum(mag, 1e-12) ** (alpha - 1)
-            return np.sign(v) * np.maximum(mag - cut, 0.0)
-
-        wx, wy = shrink(vx), shrink(vy)
+        wx, wy = shrink(vx, tau), shrink(vy, tau)
         num = KtI + beta * (np.conj(Dxx) * _fft(wx) + np.conj(Dyy) * _fft(wy))
         x = _ifft(num / (np.abs(Kx) ** 2 + beta * grad2))
         beta *= 2.0
