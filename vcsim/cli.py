@@ -323,13 +323,13 @@ def cmd_validate(args) -> None:
                          bias=args.bias, variant=args.variant, film_px_per_cell=args.film_px_per_cell)
     write_validation(out, cfg, run, junit=args.junit)
     m = run["metrics"]
-    print(f"{'':<14}{'rendered PSNR/contrast/SSIM':>30}{'predicted PSNR/contrast/SSIM':>31}{'agreement dB':>14}"
-          f"{'noise floor':>12}")
+    print(f"{'':<14}{'rendered PSNR/SSIM':>20}{'predicted PSNR/SSIM':>21}{'agreement dB':>14}{'noise floor':>12}"
+          f"{'beyond Sidak':>14}  verdict")
     for name in CASES:
-        r, p = m[name]["rendered"], m[name]["predicted"]
-        print(f"{name:<14}{r['psnr_db']:>12.2f}{r['contrast']:>9.3f}{r['ssim']:>9.3f}"
-              f"{p['psnr_db']:>13.2f}{p['contrast']:>9.3f}{p['ssim']:>9.3f}"
-              f"{m[name]['agreement_psnr_db']:>14.2f}{m[name]['noise_floor_psnr_db']:>12.2f}")
+        r, p, z = m[name]["rendered"], m[name]["predicted"], m[name]["z_test"]
+        print(f"{name:<14}{r['psnr_db']:>12.2f}{r['ssim']:>8.3f}{p['psnr_db']:>13.2f}{p['ssim']:>8.3f}"
+              f"{m[name]['agreement_psnr_db']:>14.2f}{m[name]['noise_floor_psnr_db']:>12.2f}"
+              f"{100 * z['failing_fraction']:>13.2f}%  {'agrees within the noise' if z['passed'] else 'DISAGREES'}")
     _print_flags(m)
     print(f"wrote {out}/ (report.html, metrics.json, EXR + PNG images)" + (f" and {args.junit}" if args.junit else ""))
 

@@ -130,22 +130,30 @@ def claim_files(paths: Iterable, force: bool, inputs: Iterable = ()) -> list[Pat
     return claimed
 
 
-def claim_folder(path, force: bool, protected: Iterable = ()) -> Path:
-    """Check an output folder that a run replaces as a whole (``demo``, ``validate``)."""
+def _existing_folder(path, protected: Iterable) -> Path | None:
+    """``path`` as an existing folder (None if missing); refuses protected folders and non-folders."""
     folder = Path(path)
     reason = _protected_reason(folder, protected)
     if reason:
         raise VcsimError(f"refusing to use {path} as an output folder: {reason}")
-    if folder.exists() or folder.is_symlink():
-        if folder.is_symlink() or not folder.is_dir():
-            raise VcsimError(f"output folder {path} exists and is not a folder")
+    if not (folder.exists() or folder.is_symlink()):
+        return None
+    if folder.is_symlink() or not folder.is_dir():
+        raise VcsimError(f"output folder {path} exists and is not a folder")
+    return folder
+
+
+def claim_folder(path, force: bool, protected: Iterable = ()) -> Path:
+    """Check an output folder that a run replaces as a whole (``demo``, ``validate``)."""
+    folder = _existing_folder(path, protected)
+    if folder is not None:
         if not force:
             raise VcsimError(f"output folder {path} exists (use --force to replace vcsim's earlier output)")
         if read_stamp(folder) is None:
             raise VcsimError(f"output folder {path} was not written by vcsim (no {STAMP}); choose a new folder")
         _refuse_foreign(folder)
-    _writable_parent(folder, "output folder")
-    return folder
+    _writable_parent(Path(path), "output folder")
+    return Path(path)
 
 
 def claim_into_folder(path, names: Iterable[str], force: bool, protected: Iterable = ()) -> Path:
@@ -154,24 +162,19 @@ def claim_into_folder(path, names: Iterable[str], force: bool, protected: Iterab
     The folder may be missing (it is created, stamped), empty, or one vcsim stamped. A named file
     that exists is replaced only with ``force`` and only if the stamp lists it.
     """
-    folder = Path(path)
-    reason = _protected_reason(folder, protected)
-    if reason:
-        raise VcsimError(f"refusing to use {path} as an output folder: {reason}")
-    if folder.exists() or folder.is_symlink():
-        if folder.is_symlink() or not folder.is_dir():
-            raise VcsimError(f"output folder {path} exists and is not a folder")
-        if read_stamp(folder) is None and any(folder.iterdir()):
+    folder = _existing_folder(path, protected)
+    if folder is not None:
+        listed = read_stamp(folder)
+        if listed is None and any(folder.iterdir()):
             raise VcsimError(f"output folder {path} holds files vcsim did not write; choose a new folder")
-        listed = read_stamp(folder) or set()
         for name in names:
             if (folder / name).exists():
                 if not force:
                     raise VcsimError(f"{folder / name} exists (use --force to replace it)")
-                if name not in listed:
+                if name not in (listed or set()):
                     raise VcsimError(f"{folder / name} was not written by vcsim; not replacing it")
-    _writable_parent(folder, "output folder")
-    return folder
+    _writable_parent(Path(path), "output folder")
+    return Path(path)
 
 
 def _write_stamp(folder: Path, files: Iterable[str]) -> None:

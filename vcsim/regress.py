@@ -57,7 +57,7 @@ def compare(test: np.ndarray, reference: np.ndarray, variance: np.ndarray, rende
     (:func:`vcsim.metrics.cell_z_test`; the reference's own noise adds ``variance / renders``)."""
     variance = variance * (1.0 + 1.0 / renders)
     if np.any(variance <= 0):
-        raise VcsimError("reference variance has non-positive cells: re-render the references (--update)")
+        raise VcsimError("reference variance has non-positive cells: the references must be rendered again")
     return cell_z_test(test, reference, variance)
 
 
