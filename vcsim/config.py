@@ -30,6 +30,10 @@ from vcsim.errors import VcsimError, one_line
 PRESETS = ("ipod-touch4", "tablet-300ppi")
 PINHOLE_SHAPES = ("square", "circle")
 SUBPIXEL_LAYOUTS = ("none", "rgb-stripes")
+EYE_MODELS = ("thin-lens", "zernike", "schematic")
+FOCUS_KEYS = {"focus_mm", "prescription_d", "accommodation_d"}   # one of them says where the eye focuses
+MAX_ZERNIKE_TERMS = 66     # j = 0 ... 65, radial orders up to 10
+VISIBLE_NM = (380.0, 780.0)
 MIN_LENGTH_MM = 1e-3       # one micron: the smallest length a config may hold
 MAX_INDEX = 4.0            # no transparent solid has a visible-light refractive index above this
 
@@ -43,6 +47,7 @@ class Panel:
     ``rgb-stripes`` (three vertical stripes, R | G | B left to right, each emitting its channel at
     3x the radiance so the pixel's mean is unchanged). Only the Mitsuba scenes model stripes; the
     analytic operator treats channels as co-located (the fringing is what a render shows).
+    ``primaries_nm``: the R, G, B primaries' wavelengths, for a chromatic eye (``eye.chromatic``).
     """
 
     pitch_mm: float
@@ -50,6 +55,7 @@ class Panel:
     height_px: int
     fill_factor: float = 1.0
     subpixels: str = "none"
+    primaries_nm: tuple[float, ...] = (610.0, 550.0, 465.0)
 
 
 @dataclass(frozen=True)
@@ -71,13 +77,38 @@ class Spacer:
 
 @dataclass(frozen=True)
 class Eye:
-    """A thin-lens eye: pupil diameter, distance to the mask, focus distance, lateral offset."""
+    """The eye: pupil, distance, focus, lateral offset, and which optical model images it.
+
+    ``pupil_mm`` is the entrance-pupil diameter and ``distance_mm`` the distance from the display
+    (mask) to the entrance pupil, for every model. ``model`` (:data:`EYE_MODELS`):
+
+    * ``thin-lens`` (default): an ideal lens focused at ``focus_mm``;
+    * ``zernike``: the thin lens plus a wavefront error, ``zernike_um`` (OSA/ANSI Z80.28 single
+      index from j = 0, micrometres over the pupil radius ``pupil_mm / 2``), and a clinical
+      ``cylinder_d`` at ``axis_deg`` (power-vector terms added);
+    * ``schematic``: an aspheric schematic eye traced surface by surface: the Navarro eye, or the
+      ``surface`` table (``[[eye.surface]]``: radius_mm, conic, thickness_mm, index or material,
+      is_stop, semi_diameter_mm) for another eye or a camera lens. ``accommodation_d`` may be
+      given instead of the focus; ``focus_mm`` is then the model's paraxial focus (negative:
+      beyond infinity).
+
+    ``wavelength_nm`` is the light's (default 555 nm); ``chromatic`` gives each colour channel the
+    eye at its primary's wavelength (``panel.primaries_nm``).
+    """
 
     pupil_mm: float
     distance_mm: float
     focus_mm: float
     offset_x_mm: float = 0.0
     offset_y_mm: float = 0.0
+    model: str = "thin-lens"
+    zernike_um: tuple[float, ...] = ()
+    cylinder_d: float = 0.0
+    axis_deg: float | None = None
+    accommodation_d: float | None = None
+    wavelength_nm: float = 555.0
+    chromatic: bool = False
+    surface: tuple = ()
 
     @property
     def prescription_d(self) -> float:
@@ -119,9 +150,10 @@ class DisplayConfig:
     def replace(self, section: str, **values) -> "DisplayConfig":
         """A copy with some values of one section changed (validated like a file)."""
         data = self.to_dict()
+        if section == "eye" and FOCUS_KEYS & set(values):
+            for key in FOCUS_KEYS - set(values):
+                data["eye"].pop(key, None)
         data[section].update(values)
-        if section == "eye" and "prescription_d" in values:
-            data["eye"].pop("focus_mm", None)
         return from_dict(data, self.name)
 
     def cropped(self, width_pinholes: int, height_pinholes: int | None = None) -> DisplayConfig:
@@ -137,7 +169,25 @@ class DisplayConfig:
 
     # ---- serialisation -----------------------------------------------------------------
     def to_dict(self) -> dict:
-        return {s: dataclasses.asdict(getattr(self, s)) for s in _SECTIONS}
+        """The TOML-shaped dict (lists for tuples; unset optional values left out).
+
+        A schematic eye keeps its accommodation, not the focus derived from it (one truth).
+        """
+        data = {s: dataclasses.asdict(getattr(self, s)) for s in _SECTIONS}
+        eye = data["eye"]
+        if eye["model"] == "schematic" and eye["accommodation_d"] is not None:
+            eye.pop("focus_mm")
+        for model, keys in _MODEL_KEYS.items():
+            if eye["model"] != model:
+                for key in keys:
+                    eye.pop(key)
+        for section in data.values():
+            for key in [k for k, v in section.items() if v is None or (k == "surface" and not v)]:
+                section.pop(key)
+            for key, value in section.items():
+                if isinstance(value, tuple):
+                    section[key] = [dict(v) if isinstance(v, dict) else v for v in value]
+        return data
 
     def to_toml(self) -> str:
         data = self.to_dict()
@@ -147,7 +197,13 @@ class DisplayConfig:
 
 _SECTIONS = {"panel": Panel, "mask": Mask, "spacer": Spacer, "eye": Eye}
 _INT_FIELDS = {"width_px", "height_px", "pixels_per_pinhole"}
-_STR_FIELDS = {"pinhole_shape", "subpixels"}
+_STR_FIELDS = {"pinhole_shape", "subpixels", "model"}
+_BOOL_FIELDS = {"chromatic"}
+_LIST_FIELDS = {"zernike_um": MAX_ZERNIKE_TERMS, "primaries_nm": 3}
+_MODEL_KEYS = {"zernike": ("zernike_um", "cylinder_d", "axis_deg"),     # keys only these models take
+               "schematic": ("accommodation_d", "surface")}
+_SURFACE_KEYS = {"radius_mm", "conic", "thickness_mm", "index", "material", "is_stop", "semi_diameter_mm",
+                 "name"}
 _TOP_KEYS = {"name", "description"}
 
 
@@ -158,6 +214,20 @@ def _allowed_keys(section: str) -> set[str]:
 
 def _coerce(section: str, key: str, value):
     where = f"{section}.{key}"
+    if key in _LIST_FIELDS:
+        if not isinstance(value, list):
+            raise VcsimError(f"{where} must be a list of numbers, e.g. [0, 0, 0, 0, 0.2] (got {value!r})")
+        if len(value) > _LIST_FIELDS[key]:
+            raise VcsimError(f"{where} has {len(value)} entries; at most {_LIST_FIELDS[key]}")
+        return tuple(_number(f"{where}[{i}]", v) for i, v in enumerate(value))
+    if key == "surface":
+        return _surfaces(value)
+    if key in _BOOL_FIELDS:
+        if not isinstance(value, bool):
+            raise VcsimError(f"{where} must be true or false (got {value!r})")
+        return value
+    if isinstance(value, list):
+        raise VcsimError(f"{where} must be a single value, not a list (got {value!r})")
     if key in _STR_FIELDS:
         if not isinstance(value, str):
             raise VcsimError(f"{where} must be a string (got {value!r})")
@@ -172,6 +242,40 @@ def _coerce(section: str, key: str, value):
     if math.isnan(value) or (math.isinf(value) and key != "focus_mm"):
         raise VcsimError(f"{where} must be finite (got {value!r})")
     return value
+
+
+def _number(where: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise VcsimError(f"{where} must be a number (got {value!r})")
+    if not math.isfinite(value):
+        raise VcsimError(f"{where} must be finite (got {value!r})")
+    return float(value)
+
+
+def _surfaces(rows) -> tuple:
+    """``[[eye.surface]]`` rows: a list of tables, each with known keys and typed values."""
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise VcsimError("eye.surface must be a list of tables ([[eye.surface]] in TOML)")
+    out = []
+    for i, row in enumerate(rows):
+        bad = set(row) - _SURFACE_KEYS
+        if bad:
+            raise VcsimError(f"eye.surface[{i}] has an unknown key {sorted(bad)[0]!r} "
+                             f"(known: {', '.join(sorted(_SURFACE_KEYS))})")
+        clean = {}
+        for key, value in row.items():
+            if key in ("material", "name"):
+                if not isinstance(value, str):
+                    raise VcsimError(f"eye.surface[{i}].{key} must be a string (got {value!r})")
+                clean[key] = value
+            elif key == "is_stop":
+                if not isinstance(value, bool):
+                    raise VcsimError(f"eye.surface[{i}].is_stop must be true or false (got {value!r})")
+                clean[key] = value
+            else:
+                clean[key] = _number(f"eye.surface[{i}].{key}", value)
+        out.append(clean)
+    return tuple(out)
 
 
 def from_dict(data: dict, name: str = "") -> DisplayConfig:
@@ -191,6 +295,8 @@ def from_dict(data: dict, name: str = "") -> DisplayConfig:
         values = {k: _coerce(section, k, v) for k, v in raw.items()}
         if section == "eye":
             values = _resolve_focus(values)
+            if values.get("model") == "schematic":
+                values = _resolve_schematic(values)
         missing = [f.name for f in dataclasses.fields(cls)
                    if f.name not in values and f.default is dataclasses.MISSING]
         if missing:
@@ -207,6 +313,8 @@ def _resolve_focus(eye: dict) -> dict:
         return eye
     if "focus_mm" in eye:
         raise VcsimError("give eye.focus_mm or eye.prescription_d, not both")
+    if eye.get("accommodation_d") is not None:
+        raise VcsimError("give eye.accommodation_d or eye.prescription_d, not both")
     eye = dict(eye)
     rx = eye.pop("prescription_d")
     if "distance_mm" not in eye or eye["distance_mm"] <= 0:
@@ -217,6 +325,59 @@ def _resolve_focus(eye: dict) -> dict:
                          f"(at most {1000.0 / eye['distance_mm']:.3f} D at this distance)")
     eye["focus_mm"] = math.inf if vergence == 0 else 1000.0 / vergence
     return eye
+
+
+def _resolve_schematic(eye: dict) -> dict:
+    """A schematic eye's focus and accommodation, one from the other (the model's paraxial focus).
+
+    The Navarro eye takes ``accommodation_d`` (default 0) or solves the accommodation whose
+    paraxial focus is at ``focus_mm``; a ``surface`` table (a camera lens or another eye) is
+    focused at ``focus_mm`` by moving its image surface, or keeps the table's own focus.
+    """
+    eye = dict(eye)
+    if eye.get("accommodation_d") is not None and "focus_mm" in eye:
+        raise VcsimError("give eye.accommodation_d or eye.focus_mm (or eye.prescription_d), not both")
+    if eye.get("surface") and eye.get("accommodation_d") is not None:
+        raise VcsimError("eye.accommodation_d applies to the Navarro eye, not to an eye.surface table")
+    for key in ("pupil_mm", "distance_mm"):
+        _require(isinstance(eye.get(key), float) and eye[key] > 0, f"eye.{key} must be > 0 (got {eye.get(key)})")
+    from vcsim.eyes import make_eye
+    common = {"pupil_mm": eye["pupil_mm"], "distance_mm": eye["distance_mm"],
+              "wavelength_nm": eye.get("wavelength_nm", 555.0)}
+    if eye.get("surface"):
+        model = make_eye("schematic", **common, surfaces=[dict(row) for row in eye["surface"]],
+                         focus_mm=eye.get("focus_mm"))
+    elif "focus_mm" in eye:
+        model = make_eye("schematic", **common, focus_mm=eye["focus_mm"])
+    else:
+        model = make_eye("schematic", **common, accommodation_d=eye.get("accommodation_d") or 0.0)
+    eye["focus_mm"] = model.focus_mm
+    if model.accommodation_d is not None:
+        eye["accommodation_d"] = model.accommodation_d
+    return eye
+
+
+def eye_model(eye: Eye, wavelength_nm: float | None = None):
+    """The :class:`vcsim.eyes.Eye` that ``eye`` describes, at ``wavelength_nm`` (default its own).
+
+    Every consumer (the projection, the Mitsuba sensors and hole sampler, the PSFs, ``vcsim eye``)
+    asks this one object where a ray lands; a new model touches :mod:`vcsim.eyes` and this switch.
+    """
+    from vcsim.eyes import make_eye
+    nm = eye.wavelength_nm if wavelength_nm is None else wavelength_nm
+    common = {"pupil_mm": eye.pupil_mm, "distance_mm": eye.distance_mm}
+    if eye.model == "thin-lens":
+        model = make_eye("thin-lens", **common, focus_mm=eye.focus_mm, reference_nm=eye.wavelength_nm)
+    elif eye.model == "zernike":
+        model = make_eye("zernike", **common, focus_mm=eye.focus_mm, zernike_um=eye.zernike_um,
+                         cylinder_d=eye.cylinder_d, axis_deg=eye.axis_deg or 0.0, reference_nm=eye.wavelength_nm)
+    elif eye.surface:
+        model = make_eye("schematic", **common, surfaces=[dict(row) for row in eye.surface],
+                         wavelength_nm=eye.wavelength_nm, focus_mm=eye.focus_mm)
+    else:
+        model = make_eye("schematic", **common, accommodation_d=eye.accommodation_d,
+                         wavelength_nm=eye.wavelength_nm)
+    return model if nm == eye.wavelength_nm else model.at_wavelength(nm)
 
 
 def _require(ok: bool, message: str) -> None:
@@ -245,15 +406,30 @@ def validate(cfg: DisplayConfig) -> None:
     _require(s.index >= 1, f"spacer.index must be >= 1 (got {s.index})")
     _require(e.pupil_mm > 0, f"eye.pupil_mm must be > 0 (got {e.pupil_mm})")
     _require(e.distance_mm > 0, f"eye.distance_mm must be > 0 (got {e.distance_mm})")
-    _require(e.focus_mm > 0, f"eye.focus_mm must be > 0 (got {e.focus_mm})")
+    _require(e.focus_mm > 0 or e.model == "schematic", f"eye.focus_mm must be > 0 (got {e.focus_mm})")
     for where, value in (("panel.pitch_mm", p.pitch_mm), ("mask.pinhole_size_mm", m.pinhole_size_mm),
                          ("spacer.gap_mm", s.gap_mm), ("eye.pupil_mm", e.pupil_mm),
-                         ("eye.distance_mm", e.distance_mm), ("eye.focus_mm", e.focus_mm)):
+                         ("eye.distance_mm", e.distance_mm), ("eye.focus_mm", abs(e.focus_mm))):
         _require(value >= MIN_LENGTH_MM, f"{where} = {value:g} mm is below a micron: no display or eye is "
                  f"that small, and geometric optics stops meaning anything there")
     _require(m.pinhole_size_mm <= cfg.pinhole_pitch_mm,
              f"mask.pinhole_size_mm = {m.pinhole_size_mm} is larger than the pinhole pitch "
              f"{cfg.pinhole_pitch_mm:g} mm")
+    _require(e.model in EYE_MODELS, f"eye.model must be one of {', '.join(EYE_MODELS)} (got {e.model!r})")
+    _require(VISIBLE_NM[0] <= e.wavelength_nm <= VISIBLE_NM[1],
+             f"eye.wavelength_nm = {e.wavelength_nm:g} is outside the visible {VISIBLE_NM[0]:g}-{VISIBLE_NM[1]:g} nm")
+    for nm in p.primaries_nm:
+        _require(VISIBLE_NM[0] <= nm <= VISIBLE_NM[1],
+                 f"panel.primaries_nm holds {nm:g}, outside the visible {VISIBLE_NM[0]:g}-{VISIBLE_NM[1]:g} nm")
+    _require(len(p.primaries_nm) == 3, f"panel.primaries_nm needs 3 wavelengths (R, G, B), got {len(p.primaries_nm)}")
+    if e.model != "zernike":
+        for key, unset in (("zernike_um", ()), ("cylinder_d", 0.0), ("axis_deg", None)):
+            _require(getattr(e, key) == unset, f"eye.{key} applies to the zernike model (eye.model = {e.model!r})")
+    _require(e.cylinder_d == 0 or e.axis_deg is not None, "eye.cylinder_d needs eye.axis_deg (the cylinder's axis)")
+    _require(e.axis_deg is None or 0 <= e.axis_deg <= 180, f"eye.axis_deg must be in 0-180 (got {e.axis_deg})")
+    if e.model != "schematic":
+        _require(e.accommodation_d is None, f"eye.accommodation_d applies to the schematic model, not {e.model!r}")
+        _require(not e.surface, f"eye.surface applies to the schematic model, not {e.model!r}")
     _require(s.index <= MAX_INDEX, f"spacer.index = {s.index} is not a transparent solid's: visible-light "
              f"refractive indices stay below {MAX_INDEX:g}")
 
@@ -281,8 +457,9 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     """
     data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
     keys = {parse_override(text)[:2] for text in overrides or []}
-    if {("eye", "focus_mm"), ("eye", "prescription_d")} <= keys:
-        raise VcsimError("give eye.focus_mm or eye.prescription_d, not both")
+    given = sorted(key for section, key in keys if section == "eye" and key in FOCUS_KEYS)
+    if len(given) > 1:
+        raise VcsimError(f"give one of eye.{', eye.'.join(sorted(FOCUS_KEYS))}, not {' and '.join(given)}")
     for text in overrides or []:
         section, key, value = parse_override(text)
         if section not in _SECTIONS:
@@ -291,10 +468,9 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             raise VcsimError(f"unknown key {section}.{key} in override {text!r}")
         target = data.setdefault(section, {})
         target[key] = value
-        if key == "prescription_d":
-            target.pop("focus_mm", None)
-        elif key == "focus_mm":
-            target.pop("prescription_d", None)
+        if section == "eye" and key in FOCUS_KEYS:
+            for other in FOCUS_KEYS - {key}:
+                target.pop(other, None)
     return data
 
 
