@@ -51,6 +51,34 @@ CASES = {
     "prescription beyond infinity": ["info", *IPOD, "--set", "eye.prescription_d=10"],
     "unknown pinhole shape": ["info", *IPOD, "--set", "mask.pinhole_shape=hex"],
     "pinhole larger than its pitch": ["info", *IPOD, "--set", "mask.pinhole_size_mm=0.5"],
+    # ---- eye models (vcsim eye / psf) ----
+    "unknown eye model": ["eye", *IPOD, "--set", "eye.model=magic"],
+    "nan zernike coefficient": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.zernike_um=[0, nan]"],
+    "infinite zernike coefficient": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.zernike_um=[0, inf]"],
+    "more than 66 zernike terms": ["eye", *IPOD, "--set", "eye.model=zernike", "--set",
+                                   "eye.zernike_um=[" + ", ".join(["0.01"] * 67) + "]"],
+    "a number where a list is expected": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.zernike_um=0.2"],
+    "zernike terms on a thin lens": ["eye", *IPOD, "--set", "eye.zernike_um=[0, 0, 0, 0, 0.2]"],
+    "cylinder without axis": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.cylinder_d=-1"],
+    "axis beyond 180": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.cylinder_d=-1",
+                        "--set", "eye.axis_deg=270"],
+    "negative accommodation": ["eye", *IPOD, "--set", "eye.model=schematic", "--set", "eye.accommodation_d=-1"],
+    "accommodation beyond the lens": ["eye", *IPOD, "--set", "eye.model=schematic", "--set", "eye.accommodation_d=15"],
+    "focus nearer than accommodation allows": ["eye", *IPOD, "--set", "eye.model=schematic",
+                                               "--set", "eye.focus_mm=50"],
+    "focus and accommodation": ["eye", *IPOD, "--set", "eye.model=schematic", "--set", "eye.focus_mm=450",
+                                "--set", "eye.accommodation_d=1"],
+    "accommodation on a thin lens": ["eye", *IPOD, "--set", "eye.accommodation_d=1"],
+    "surface table that misses a surface": ["eye", "tiny-lens.toml"],
+    "surface table with total internal reflection": ["eye", "tir-lens.toml"],
+    "surface table with an unknown key": ["eye", "odd-lens.toml"],
+    "wavelength outside the visible": ["eye", *IPOD, "--set", "eye.wavelength_nm=1000"],
+    "eye at a wavelength outside the visible": ["eye", *IPOD, "--wavelength-nm", "300"],
+    "primary outside the visible": ["eye", *IPOD, "--set", "panel.primaries_nm=[610, 550, 200]"],
+    "two primaries": ["eye", *IPOD, "--set", "panel.primaries_nm=[610, 550]"],
+    "chromatic not a boolean": ["eye", *IPOD, "--set", "eye.chromatic=3"],
+    "psf into the current folder": ["psf", *IPOD, "--out", "."],
+    "psf into a user folder": ["psf", *IPOD, "--out", "userfiles", "--force"],
     # ---- forward: inputs and outputs ----
     "missing pattern": ["forward", *IPOD, "missing.exr", "--out", "o.exr"],
     "pattern of the wrong size": ["forward", *IPOD, "small.exr", "--out", "o.exr"],
@@ -160,6 +188,15 @@ def _scratch(root: Path) -> None:
     (root / "small.toml").write_text(load_config("ipod-touch4", SMALL[1::2]).to_toml())
     from vcsim.imageio import write_png
     write_png(root / "target.png", np.zeros((10, 10)))
+    lens = ('[[eye.surface]]\nradius_mm = inf\nthickness_mm = 1.0\nindex = 1.0\nis_stop = true\n'
+            '[[eye.surface]]\nradius_mm = {r1}\nthickness_mm = 5.0\nindex = {n}\n'
+            '[[eye.surface]]\nradius_mm = -20.0\nthickness_mm = 40.0\nindex = 1.0\n'
+            '[[eye.surface]]\nradius_mm = inf\nthickness_mm = 0.0\nindex = 1.0\n')
+    base = load_config("ipod-touch4").to_toml().replace('model = "thin-lens"', 'model = "schematic"')
+    base = "\n".join(line for line in base.splitlines() if not line.startswith("focus_mm"))
+    (root / "tiny-lens.toml").write_text(base + "\n" + lens.format(r1=1.0, n=1.5))
+    (root / "tir-lens.toml").write_text(base + "\n" + lens.format(r1=4.0, n=3.9))
+    (root / "odd-lens.toml").write_text(base + "\n" + lens.format(r1=20.0, n=1.5) + "colour = 1\n")
     (root / "adir").mkdir()
     (root / "userfiles").mkdir()
     (root / "userfiles" / "thesis.tex").write_text("my own work")

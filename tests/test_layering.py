@@ -24,7 +24,7 @@ LAYERS = [
     {"solvers"},                                   # Eq. 7.4 and the comparison methods
     {"metrics"},                                   # contrast, PSNR, SSIM, FLIP
     {"render"},                                    # Mitsuba scenes, sensors, estimators
-    {"report", "sweep", "junit", "validation_report"},
+    {"report", "sweep", "junit", "validation_report", "eye_report"},
     {"validate", "figures"},
     {"regress"},
     {"bench"},

@@ -154,6 +154,64 @@ def _parse_info(sub) -> None:
     p.set_defaults(func=cmd_config)
 
 
+# ---- eye / psf -------------------------------------------------------------------------------
+
+def _wavelength(text: str) -> float:
+    """A visible wavelength in nm (the eye models' range)."""
+    value = _number(text)
+    if not 380 <= value <= 780:
+        raise argparse.ArgumentTypeError(f"a wavelength must be in 380-780 nm (visible), got {value:g}")
+    return value
+
+
+def cmd_eye(args) -> None:
+    from vcsim.eye_report import eye_summary
+    cfg = _config(args)
+    summary = eye_summary(cfg, args.wavelength_nm)
+    if args.json:
+        print(json_text(summary))
+        return
+    r = summary["refraction"]
+    acc = summary["accommodation_d"]
+    print(f"# {cfg.name or args.config}: {summary['model']} eye at {summary['wavelength_nm']:g} nm, "
+          f"{summary['pupil_mm']:g} mm entrance pupil, display at {summary['distance_mm']:g} mm")
+    accommodation = f"   (accommodation {acc:.4g} D)" if acc is not None else ""
+    print(f"focus_mm         {summary['focus_mm']:.6g}{accommodation}")
+    print(f"power_d          {summary['power_d']:.6g}")
+    print(f"refraction       M {r['M']:+.3f} D, J0 {r['J0']:+.3f} D, J45 {r['J45']:+.3f} D = "
+          f"{r['sphere_d']:+.2f} / {r['cylinder_d']:+.2f} x {r['axis_deg']:.0f}")
+    print(f"rms_hoa_um       {summary['rms_hoa_um']:.4g}")
+    terms = ", ".join(f"c{j}={c:+.4g}" for j, c in enumerate(summary["zernike_um"]) if abs(c) > 1e-9)
+    print(f"zernike_um (OSA) {terms or 'none'}")
+    if "note" in summary:
+        print(f"note: {summary['note']}")
+
+
+def cmd_psf(args) -> None:
+    from vcsim.eye_report import write_psf
+    out = claim_folder(args.out, args.force, protected=[REFS])
+    cfg = _config(args)
+    s = write_psf(cfg, out, args.wavelength_nm)
+    print(f"{s['eye']['model']} eye at {s['eye']['wavelength_nm']:g} nm: Strehl {s['strehl']:.4g}; "
+          f"EE50 radius {s['ee50_radius_mm']['geometric']:.4g} mm (geometric) / "
+          f"{s['ee50_radius_mm']['fourier']:.4g} mm (Fourier); Airy first zero {s['airy_first_zero_mm']:.4g} mm")
+    print(f"wrote {out}/ (psf_geometric.exr, psf_fourier.exr, PNGs, psf.png, psf.json)")
+
+
+def _parse_eye(sub) -> None:
+    p = sub.add_parser("eye", help="the eye model: focus, power, refraction, Zernike wavefront")
+    _add_config(p)
+    p.add_argument("--wavelength-nm", type=_wavelength, default=None, help="another wavelength (default the eye's)")
+    _add_json(p, "the eye")
+    p.set_defaults(func=cmd_eye)
+    p = sub.add_parser("psf", help="the eye's geometric and Fourier-optics PSFs (EXR + PNG + JSON)")
+    _add_config(p)
+    p.add_argument("--wavelength-nm", type=_wavelength, default=None, help="another wavelength (default the eye's)")
+    p.add_argument("--out", default="vcsim-psf", help="output folder (default vcsim-psf)")
+    _add_force(p)
+    p.set_defaults(func=cmd_psf)
+
+
 # ---- forward / solve -------------------------------------------------------------------------
 
 def cmd_forward(args) -> None:
@@ -532,7 +590,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                "(Huang et al. 2014).")
     parser.add_argument("--version", action="version", version=f"vcsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_parse_info, _parse_solve, _parse_demo, _parse_render, _parse_regress, _parse_figure, _parse_bench):
+    for add in (_parse_info, _parse_eye, _parse_solve, _parse_demo, _parse_render, _parse_regress, _parse_figure,
+                _parse_bench):
         add(sub)
     return parser
 

@@ -272,6 +272,8 @@ def _surfaces(rows) -> tuple:
                 if not isinstance(value, bool):
                     raise VcsimError(f"eye.surface[{i}].is_stop must be true or false (got {value!r})")
                 clean[key] = value
+            elif key in ("radius_mm", "semi_diameter_mm") and value == math.inf:   # flat / unlimited
+                clean[key] = math.inf
             else:
                 clean[key] = _number(f"eye.surface[{i}].{key}", value)
         out.append(clean)
@@ -297,6 +299,9 @@ def from_dict(data: dict, name: str = "") -> DisplayConfig:
             values = _resolve_focus(values)
             if values.get("model") == "schematic":
                 values = _resolve_schematic(values)
+            elif values.get("accommodation_d") is not None:
+                raise VcsimError(f"eye.accommodation_d applies to the schematic model, not "
+                                 f"{values.get('model', 'thin-lens')!r}")
         missing = [f.name for f in dataclasses.fields(cls)
                    if f.name not in values and f.default is dataclasses.MISSING]
         if missing:

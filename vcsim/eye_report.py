@@ -1,0 +1,144 @@
+"""What ``vcsim eye`` and ``vcsim psf`` show: the eye model's refraction, wavefront and PSFs.
+
+:func:`eye_summary` is the eye as a clinician would describe it (power vector, sphero-cylinder, OSA
+Zernike coefficients for a point on the display at ``distance_mm`` on the axis, over the entrance
+pupil). :func:`psf_images` computes the geometric PSF (rays traced through the model,
+:func:`vcsim.eyes.geometric_psf`) and the Fourier-optics PSF (thesis Eq. 3.4, the pupil's
+diffraction included, :func:`vcsim.eyes.eye_fourier_psf`) on one display-plane grid, with Strehl
+ratio and encircled energy; :func:`write_psf` writes them as EXR + PNG + JSON + a comparison chart.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from vcsim.config import DisplayConfig, eye_model
+from vcsim.errors import VcsimError
+from vcsim.eyes import eye_fourier_psf, geometric_psf
+from vcsim.eyes.psf import airy_first_zero_rad
+from vcsim.imageio import write_exr, write_png
+from vcsim.outputs import json_text, staged_folder
+
+REDUCED_MODEL_NOTE = ("the analytic solver's reduced (isoplanatic) model of a schematic eye uses this on-axis "
+                      "wavefront for every display point and ignores field dependence")
+SAMPLES_PER_LAMBDA_OVER_D = 4
+PSF_OUTPUTS = ("psf_geometric.exr", "psf_fourier.exr", "psf_geometric.png", "psf_fourier.png", "psf.png",
+               "psf.json")
+
+
+def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None) -> dict:
+    """The eye of ``cfg`` at ``wavelength_nm`` (default its own) as ``vcsim eye`` prints it.
+
+    Returns
+    -------
+    dict
+        model, wavelength_nm, pupil_mm (entrance pupil), distance_mm, accommodation_d, focus_mm,
+        power_d (schematic: the paraxial power of the eye), refraction {M, J0, J45, sphere_d,
+        cylinder_d, axis_deg} (dioptres; negative-cylinder form), zernike_um (OSA j = 0 ... 27, um,
+        OSA signs: a myopic eye has c20 > 0), rms_hoa_um (orders n >= 3), and for the schematic eye
+        the note that the solver's reduced model ignores field dependence.
+    """
+    described = eye_model(cfg.eye, wavelength_nm).describe()
+    out = {key: described[key] for key in ("model", "wavelength_nm", "pupil_mm", "distance_mm",
+                                           "accommodation_d", "focus_mm", "power_d", "refraction")}
+    out["zernike_um"] = described["zernike_um"]
+    out["rms_hoa_um"] = described["hoa_rms_um"]
+    if cfg.eye.model == "schematic":
+        out["note"] = REDUCED_MODEL_NOTE
+    return out
+
+
+def _max_ray_slope(eye) -> float:
+    """The largest transverse ray error |P - X| / d_o over the pupil rim and centre (radians)."""
+    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    radius = eye.pupil_mm / 2
+    rim = np.stack([radius * np.cos(t), radius * np.sin(t)], axis=1)
+    pupil = np.concatenate([rim, 0.5 * rim, [[0.0, 0.0]]])
+    landed = eye.landing(pupil, np.zeros_like(pupil))
+    return float(np.nanmax(np.hypot(landed[:, 0], landed[:, 1]))) / eye.distance_mm
+
+
+def psf_images(cfg: DisplayConfig, wavelength_nm: float | None = None, n_rays: int = 400_000) -> dict:
+    """The geometric and the Fourier PSF of the eye of ``cfg`` on one display-plane grid.
+
+    The grid has four samples per λ/D (the Airy rings resolved) and spans 1.4x the larger of the
+    geometric blur and 8 Airy radii. Returns {"geometric": PSF, "fourier": PSF, "summary": dict}.
+    """
+    eye = eye_model(cfg.eye, wavelength_nm)
+    lam_mm = eye.wavelength_nm * 1e-6
+    d, dist = eye.pupil_mm, eye.distance_mm
+    step = lam_mm * dist / (SAMPLES_PER_LAMBDA_OVER_D * d)
+    blur_mm = 2 * _max_ray_slope(eye) * dist
+    airy_mm = airy_first_zero_rad(eye.wavelength_nm, d) * dist
+    span = 1.4 * max(blur_mm, 8 * airy_mm)
+    n_out = 2 * int(math.ceil(span / step / 2)) + 1
+    if n_out > 2001:
+        raise VcsimError(f"the PSF spans {span:.3g} mm, {n_out} samples of {step * 1e3:.3g} um a side: "
+                         "too large a blur to resolve diffraction on one grid (at most 2001)")
+    # the wavefront must change by < lambda/4 per pupil sample: n_pupil >= 4 D slope / lambda
+    # and the FFT grid (SAMPLES_PER_LAMBDA_OVER_D x n_pupil) must hold the whole output grid
+    needed = max(4 * d * blur_mm / (2 * dist) / lam_mm, (n_out + 1) / SAMPLES_PER_LAMBDA_OVER_D, 1.0)
+    n_pupil = int(min(2048, max(128, 2 ** math.ceil(math.log2(needed)))))
+    fourier = eye_fourier_psf(eye, n_pupil=n_pupil, step_mm=step,
+                              n_out=min(n_out, SAMPLES_PER_LAMBDA_OVER_D * n_pupil - 1))
+    geometric = geometric_psf(eye, step_mm=step, n_out=fourier.intensity.shape[0], n_rays=n_rays)
+    radii = np.linspace(0, fourier.intensity.shape[0] // 2 * step, 60)
+    ee_f, ee_g = fourier.encircled_energy(radii), geometric.encircled_energy(radii)
+
+    def radius_at(ee, fraction):
+        above = np.flatnonzero(ee >= fraction)
+        return float(radii[above[0]]) if above.size else None
+
+    summary = {"eye": eye_summary(cfg, wavelength_nm), "step_mm": step, "samples": fourier.intensity.shape[0],
+               "n_pupil": n_pupil, "geometric_rays": n_rays, "geometric_lost_fraction": geometric.lost,
+               "strehl": fourier.strehl, "airy_first_zero_mm": airy_mm, "geometric_blur_diameter_mm": blur_mm,
+               "encircled_energy": {"radius_mm": radii.tolist(), "fourier": ee_f.tolist(), "geometric": ee_g.tolist()},
+               "ee50_radius_mm": {"fourier": radius_at(ee_f, 0.5), "geometric": radius_at(ee_g, 0.5)},
+               "ee80_radius_mm": {"fourier": radius_at(ee_f, 0.8), "geometric": radius_at(ee_g, 0.8)},
+               "note": "display-plane coordinates (mm at the display, row 0 = +y); intensities sum to the energy "
+                       "inside the grid"}
+    return {"geometric": geometric, "fourier": fourier, "summary": summary}
+
+
+def _chart(path: Path, psfs: dict) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    s = psfs["summary"]
+    half = psfs["fourier"].intensity.shape[0] // 2 * s["step_mm"]
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.4), dpi=110)
+    for ax, kind in zip(axes[:2], ("geometric", "fourier")):
+        image = psfs[kind].intensity
+        ax.imshow(np.sqrt(image / image.max()), cmap="magma", extent=(-half, half, -half, half))
+        detail = f" (Strehl {s['strehl']:.3g})" if kind == "fourier" else " (ray traced)"
+        ax.set_title(f"{kind.capitalize()} PSF{detail}\nsqrt(intensity)", fontsize=9)
+        ax.set_xlabel("mm on the display")
+    ee = s["encircled_energy"]
+    axes[2].plot(ee["radius_mm"], ee["geometric"], label="geometric")
+    axes[2].plot(ee["radius_mm"], ee["fourier"], "--", label="Fourier (diffraction)")
+    axes[2].axvline(s["airy_first_zero_mm"], color="grey", lw=0.8, label="Airy first zero")
+    axes[2].set_xlabel("radius on the display (mm)")
+    axes[2].set_ylabel("encircled energy")
+    axes[2].legend(fontsize=8)
+    fig.suptitle(f"{s['eye']['model']} eye, {s['eye']['wavelength_nm']:g} nm, {s['eye']['pupil_mm']:g} mm pupil "
+                 f"at {s['eye']['distance_mm']:g} mm", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_psf(cfg: DisplayConfig, out: Path, wavelength_nm: float | None = None) -> dict:
+    """Write :func:`psf_images` to the claimed folder ``out``: EXR + PNG of each PSF (PNG scaled
+    to its peak), ``psf.png`` (both, and their encircled energy) and ``psf.json``."""
+    psfs = psf_images(cfg, wavelength_nm)
+    with staged_folder(out) as staging:
+        for kind in ("geometric", "fourier"):
+            image = psfs[kind].intensity
+            write_exr(staging / f"psf_{kind}.exr", image)
+            write_png(staging / f"psf_{kind}.png", image / image.max())
+        _chart(staging / "psf.png", psfs)
+        (staging / "psf.json").write_text(json_text(psfs["summary"]) + "\n")
+    return psfs["summary"]
