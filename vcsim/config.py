@@ -356,9 +356,9 @@ def _resolve_schematic(eye: dict) -> dict:
         model = make_eye("schematic", **common, focus_mm=eye["focus_mm"])
     else:
         model = make_eye("schematic", **common, accommodation_d=eye.get("accommodation_d") or 0.0)
-    eye["focus_mm"] = model.focus_mm
+    eye["focus_mm"] = float(model.focus_mm)
     if model.accommodation_d is not None:
-        eye["accommodation_d"] = model.accommodation_d
+        eye["accommodation_d"] = float(model.accommodation_d)
     return eye
 
 
@@ -383,6 +383,25 @@ def eye_model(eye: Eye, wavelength_nm: float | None = None):
         model = make_eye("schematic", **common, accommodation_d=eye.accommodation_d,
                          wavelength_nm=eye.wavelength_nm)
     return model if nm == eye.wavelength_nm else model.at_wavelength(nm)
+
+
+def channel_configs(cfg: DisplayConfig) -> list[DisplayConfig]:
+    """The monochromatic displays a chromatic eye sees, one per colour channel (R, G, B).
+
+    Each is ``cfg`` with the eye at its primary's wavelength (``panel.primaries_nm``) and
+    ``chromatic`` off: the thin-lens and Zernike eyes refocus by the chromatic-eye defocus law
+    (:mod:`vcsim.eyes.chromatic`, Thibos et al. 1992) and keep their higher-order terms; the
+    schematic eye keeps its accommodation and its media disperse.
+    """
+    out = []
+    for nm in cfg.panel.primaries_nm:
+        if cfg.eye.model == "schematic" and not cfg.eye.surface:
+            out.append(cfg.replace("eye", wavelength_nm=nm, chromatic=False))
+        else:
+            model = eye_model(cfg.eye, nm)
+            focus = getattr(model, "base_focus_mm", model.focus_mm)   # the lens' own focus, not the wavefront's
+            out.append(cfg.replace("eye", wavelength_nm=nm, chromatic=False, focus_mm=focus))
+    return out
 
 
 def _require(ok: bool, message: str) -> None:

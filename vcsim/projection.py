@@ -65,18 +65,24 @@ from vcsim.optics import (
 class Quadrature:
     """Resolution of the deterministic pupil (and round-hole) integration.
 
-    ============== ======================================================== =======
-    name           meaning                                                   default
-    ============== ======================================================== =======
-    pupil_cells    pupil grid cells across the pupil diameter                32
-    subsamples     sub-samples per pupil cell along an axis (1-D overlaps)   8
-    hole_cells     hole grid cells across a round pinhole (square: exact)    6
-    ============== ======================================================== =======
+    ================ ====================================================== =======
+    name             meaning                                                 default
+    ================ ====================================================== =======
+    pupil_cells      pupil grid cells across the pupil diameter              32
+    subsamples       sub-samples per pupil cell along an axis (1-D overlaps) 8
+    hole_cells       hole grid cells across a round pinhole (square: exact)  6
+    aberration_cells blocks across the pupil on which the part of an eye's   16
+                     wavefront slope that couples x and y (oblique
+                     astigmatism, coma, spherical, ...) is a function of
+                     one coordinate only (at most pupil_cells; thin lens,
+                     defocus and 0/90 deg astigmatism do not use it)
+    ================ ====================================================== =======
     """
 
     pupil_cells: int = 32
     subsamples: int = 8
     hole_cells: int = 6
+    aberration_cells: int = 16
 
 
 @dataclass
@@ -89,16 +95,200 @@ class _AxisTable:
     valid: np.ndarray   # (holes, pairs) pair exists and both indices are inside the display
 
 
+SCHEMATIC_TERMS = 66   # the schematic eye's on-axis wavefront fit: OSA j = 0..65, radial orders <= 10
+
+
+@dataclass(frozen=True)
+class ReducedEye:
+    """An eye model in the isoplanatic form the analytic operator integrates.
+
+    The perceived position of the ray from pupil point A (relative to the pupil centre E) through
+    display point X is ``P = X - (A_x beta_x, A_y beta_y) + L(A)``: an astigmatic thin lens along the
+    display axes (defocus and 0/90 deg astigmatism, which factorise per axis), plus the landing
+    ``L(A) = d_o grad W_r(A)`` of the rest of the wavefront, ``W_r`` (every other Zernike term, which
+    couples x and y; ``residual`` is None where there is none).
+
+    ============ =================================================================================
+    attribute    meaning
+    ============ =================================================================================
+    model        ``eye.model`` it was reduced from
+    beta         (beta_x, beta_y): ``1 - d_o/d_f`` of the thin lens plus the c(2,0), c(2,2) terms
+    residual     :class:`vcsim.eyes.ZernikeEye` of ``W_r`` focused on the display (``landing(A, 0)``
+                 is ``L(A)``), or None
+    spread_mm    (x, y): the largest ``|L_x|``, ``|L_y|`` over the pupil (the blur beyond the lens)
+    zernike_um   the OSA coefficients (um over the pupil radius) of the whole reduced wavefront
+                 relative to the display, defocus included
+    field        how the model depends on the display point: ``"exact"`` (thin-lens, zernike: the
+                 models are isoplanatic) or ``"ignored"`` (schematic: reduced to its on-axis wavefront)
+    note         one line saying what the reduction keeps and drops
+    ============ =================================================================================
+
+    A schematic (ray-traced) eye is reduced to its on-axis wavefront, the Zernike fit
+    (:data:`SCHEMATIC_TERMS` terms) of the exact trace for the display point on its axis at
+    ``distance_mm``, which carries its paraxial focus and its on-axis aberrations: **the reduced
+    model ignores the field dependence** (off-axis astigmatism, coma, field curvature, distortion) of
+    the traced eye.
+    """
+
+    model: str
+    beta: tuple[float, float]
+    residual: object
+    spread_mm: tuple[float, float]
+    zernike_um: tuple[float, ...]
+    field: str
+    note: str
+
+    @property
+    def blur_radius_mm(self) -> tuple[float, float]:
+        """(x, y): the largest perceived offset from the chief ray, ``a/2 |beta| + spread``."""
+        r = self.pupil_mm / 2
+        return (r * abs(self.beta[0]) + self.spread_mm[0], r * abs(self.beta[1]) + self.spread_mm[1])
+
+    pupil_mm: float = 0.0
+
+    def describe(self) -> dict:
+        """Plain summary for reports."""
+        return {"model": self.model, "beta_x": self.beta[0], "beta_y": self.beta[1],
+                "aberration_spread_mm": list(self.spread_mm), "blur_radius_mm": list(self.blur_radius_mm),
+                "coupled_terms": self.residual is not None, "field_dependence": self.field, "note": self.note,
+                "zernike_um": list(self.zernike_um)}
+
+
+_REDUCED: dict[str, ReducedEye] = {}
+
+
+def reduced_eye(eye) -> ReducedEye:
+    """:class:`ReducedEye` of a configuration's ``[eye]`` (:class:`vcsim.config.Eye`), cached.
+
+    The split uses only the eye package's own landing functions (OSA orientation is handled there):
+    ``beta_x = -(P_x((1, 0), 0) - L_x((1, 0)))`` for a 1 mm pupil offset, likewise ``beta_y``, with
+    ``L`` the landing of the wavefront less its c(2,0) and c(2,2) terms.
+    """
+    key = repr(eye)
+    if key not in _REDUCED:
+        if len(_REDUCED) > 64:
+            _REDUCED.clear()
+        _REDUCED[key] = _reduce(eye)
+    return _REDUCED[key]
+
+
+def _reduce(eye) -> ReducedEye:
+    from vcsim.config import eye_model
+    from vcsim.eyes import ZernikeEye
+    model = eye_model(eye)
+    if eye.model == "schematic":
+        total = model.zernike_um(SCHEMATIC_TERMS)
+        lens = ZernikeEye(model.pupil_mm, model.distance_mm, zernike_um=total, reference_nm=model.wavelength_nm)
+        plate = total
+        field, note = "ignored", (f"isoplanatic reduction of the {getattr(model, 'name', 'schematic')} eye: its on-axis "
+                                  f"wavefront ({SCHEMATIC_TERMS} Zernike terms fitted to the exact trace, paraxial "
+                                  "focus included); the field dependence of the traced eye is ignored")
+    else:
+        lens = model
+        plate = getattr(model, "wavefront_um", np.zeros(0))
+        field, note = "exact", f"the {eye.model} model is isoplanatic: reduced exactly"
+    rest = np.array(plate, dtype=float)
+    rest[4:6] = 0.0                                              # c(2,0), c(2,2): factorised into beta
+    residual = (ZernikeEye(lens.pupil_mm, lens.distance_mm, zernike_um=rest, reference_nm=lens.wavelength_nm)
+                if np.any(rest) else None)
+    unit, origin = np.eye(2), np.zeros((2, 2))
+    linear = lens.landing(unit, origin) - (0.0 if residual is None else residual.landing(unit, origin))
+    beta = (float(-linear[0, 0]), float(-linear[1, 1]))
+    spread = (0.0, 0.0)
+    if residual is not None:                                     # max |L| over the closed pupil disk
+        r = lens.pupil_radius_mm * np.sqrt(np.linspace(0.0, 1.0, 97))[:, None]
+        t = np.linspace(0.0, 2 * np.pi, 361)[None, :]
+        grid = np.stack([r * np.cos(t), r * np.sin(t)], axis=-1).reshape(-1, 2)
+        land = np.abs(residual.landing(grid, np.zeros_like(grid)))
+        spread = tuple(float(v) * 1.02 + 1e-9 for v in land.max(axis=0))  # 2 %: between the samples
+    return ReducedEye(eye.model, beta, residual, spread, tuple(float(v) for v in lens.zernike_um(max(28, len(plate)))),
+                      field, note, pupil_mm=lens.pupil_mm)
+
+
+def _aberration_shifts(red: ReducedEye, cfg: DisplayConfig, quad: Quadrature,
+                       pupil_weight: np.ndarray, gauss: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The perceived displacement each (block, pupil cell, sub-sample) adds, per table axis.
+
+    The pupil's ``pupil_cells`` columns (rows) are grouped into ``B = aberration_cells`` blocks. On
+    the x table, the sub-sample at pupil x-coordinate ``a_x`` in block row ``b`` is displaced by
+    ``L_x(a_x, a_y)`` averaged over the block row's ``a_y`` (the disk-weighted mean over its pupil
+    cells of the ``gauss``-point Gauss-Legendre mean over each cell): the exact displacement as a
+    function of the table's own coordinate, averaged over the other one within the block. Likewise
+    the y table (rows run downwards: ``a_y`` is minus the table coordinate, the displacement too).
+    Evaluation points are clamped to the pupil disk, so every displacement is a mean of values of
+    ``L`` on the pupil (bounded by :attr:`ReducedEye.spread_mm`).
+
+    Returns
+    -------
+    (extra_x, extra_y, block): (B, pupil_cells, subsamples) displacements in mm (each table's
+    frame) and the (pupil_cells,) block index of each pupil column / row.
+    """
+    n, m = quad.pupil_cells, quad.subsamples
+    n_blocks = max(1, min(quad.aberration_cells, n))
+    a = cfg.eye.pupil_mm
+    cell_w = a / n
+    own = -a / 2 + cell_w * (np.arange(n)[:, None] + (np.arange(m)[None, :] + 0.5) / m)      # (n, m)
+    t, wq = np.polynomial.legendre.leggauss(gauss)
+    other = -a / 2 + cell_w * (np.arange(n)[:, None] + (t[None, :] + 1) / 2)                 # (n, q)
+    block = (np.arange(n) * n_blocks) // n
+    members = (block[None, :] == np.arange(n_blocks)[:, None]).astype(float)               # (B, n)
+
+    def mean_landing(ax, ay):                     # L at display-frame pupil points, clamped to the disk
+        pts = np.stack(np.broadcast_arrays(ax, ay), axis=-1)
+        rad = np.hypot(pts[..., 0], pts[..., 1])
+        pts = pts * np.minimum(1.0, (a / 2) / np.maximum(rad, 1e-300))[..., None]
+        return red.residual.landing(pts, np.zeros_like(pts))
+
+    # x table: own = a_x (columns ix), other = a_y over rows iy (downward: a_y = -other)
+    lx = mean_landing(own[None, None, :, :], -other[:, :, None, None])[..., 0]              # (iy, q, ix, m)
+    row_mean_x = np.einsum("q,yqxm->yxm", wq / 2, lx)
+    # y table: own = a_y = -(row coordinate), other = a_x over columns ix
+    ly = mean_landing(other[:, :, None, None], -own[None, None, :, :])[..., 1]              # (ix, q, iy, m)
+    col_mean_y = -np.einsum("q,xqym->xym", wq / 2, ly)                                      # downward frame
+    w = pupil_weight                                                                        # (ix, iy)
+    num_x = np.einsum("by,xy,yxm->bxm", members, w, row_mean_x)
+    den_x = (members @ w.T)[:, :, None]                                                     # (B, ix, 1)
+    num_y = np.einsum("bx,xy,xym->bym", members, w, col_mean_y)
+    den_y = (members @ w)[:, :, None]                                                       # (B, iy, 1)
+    extra_x = np.divide(num_x, den_x, out=np.zeros_like(num_x), where=den_x > 0)
+    extra_y = np.divide(num_y, den_y, out=np.zeros_like(num_y), where=den_y > 0)
+    return extra_x, extra_y, block
+
+
+def _block_weight(weight: np.ndarray, block: np.ndarray, n_cells: int, n_blocks: int,
+                  holes: int) -> sp.csr_matrix:
+    """The (y virtual cells, x virtual cells) pupil x hole weights of the blocked tables.
+
+    ``weight[(ix, hx), (iy, hy)]`` moves to row ``(block(ix), iy, hy)`` (the y table's virtual cell:
+    pupil row iy seen from the block of column ix) and column ``(block(iy), ix, hx)``.
+    """
+    rows, cols = np.nonzero(weight)
+    ix, hx = np.divmod(rows, holes)
+    iy, hy = np.divmod(cols, holes)
+    vy = (block[ix] * n_cells + iy) * holes + hy
+    vx = (block[iy] * n_cells + ix) * holes + hx
+    size = n_blocks * n_cells * holes
+    return sp.csr_matrix((weight[rows, cols], (vy, vx)), shape=(size, size))
+
+
 def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadrature,
-                hole_edges: np.ndarray) -> _AxisTable:
-    """1-D overlaps along one axis (coordinate increasing with the pixel index)."""
+                hole_edges: np.ndarray, beta: float | None = None,
+                extra: np.ndarray | None = None) -> _AxisTable:
+    """1-D overlaps along one axis (coordinate increasing with the pixel index).
+
+    ``beta``: this axis' blur factor (default the thin lens's, :func:`~vcsim.optics.blur_factor`).
+    ``extra``: None (thin lens, astigmatism along the axes), or the (blocks, pupil cells,
+    subsamples) displacement of the perceived position along this axis that the aberration adds
+    in each block of the other axis' pupil coordinate (:func:`_aberration_shifts`); the table's
+    pupil cells are then the blocks x cells "virtual" cells, block-major.
+    """
     p, k = cfg.panel.pitch_mm, cfg.mask.pixels_per_pinhole
     kp, s = k * p, cfg.mask.pinhole_size_mm
-    d_o, beta = cfg.eye.distance_mm, blur_factor(cfg.eye)
+    d_o, beta = cfg.eye.distance_mm, blur_factor(cfg.eye) if beta is None else beta
     gap, n = cfg.spacer.gap_mm, cfg.spacer.index
     n_holes = n_px // k
     half_emit = 0.5 * p * math.sqrt(cfg.panel.fill_factor)
-    samples = quad.pupil_cells * quad.subsamples
+    samples = quad.pupil_cells * quad.subsamples * (1 if extra is None else extra.shape[0])
     memory.require(5 * 8 * n_holes * samples, f"the projection of a {n_px}-pixel panel row")
 
     # ---- pupil sub-samples (relative to the pupil centre) and chief landing per sample ----
@@ -106,6 +296,8 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     cell_w = a / quad.pupil_cells
     alpha = (-a / 2 + cell_w * (np.arange(quad.pupil_cells)[:, None]
                                 + (np.arange(quad.subsamples)[None, :] + 0.5) / quad.subsamples))
+    if extra is not None:                       # the same pupil cells once per block of the other axis
+        alpha = np.broadcast_to(alpha, extra.shape).reshape(-1, quad.subsamples)
     hole_x = (np.arange(n_holes) + 0.5) * kp                       # (holes,)
     slope = (hole_x[:, None, None] - (n_px * p / 2 + eye_offset + alpha)) / d_o
     land0 = hole_x[:, None, None] + refracted_offset(slope, gap, n)  # (holes, cells, subs)
@@ -116,6 +308,8 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     px_lo = np.floor((land0 - reach).min(axis=(1, 2)) / p).astype(int)
     px_hi = np.floor((land0 + reach).max(axis=(1, 2)) / p).astype(int)
     shift = alpha * beta                                             # P = X + xi - alpha beta
+    if extra is not None:                                            # ... + the aberration's shift
+        shift = shift - extra.reshape(shift.shape)
     cell_lo = np.floor((hole_x - s / 2 - shift.max()) / kp).astype(int)
     cell_hi = np.floor((hole_x + s / 2 - shift.min()) / kp).astype(int)
     n_pix = int((px_hi - px_lo).max()) + 1

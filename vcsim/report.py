@@ -22,6 +22,7 @@ from vcsim.outputs import json_text, staged_folder
 from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.regime import regime_flags
 from vcsim.solvers import METHODS, SolveResult, solve, uncorrected_pattern
+from vcsim.solvers.chromatic import colour_target, projection_for
 from vcsim.targets import make_target
 
 SINGLE_LAYER_METHODS = ("inverse", "wiener", "richardson-lucy", "gradient-prior")
@@ -106,11 +107,14 @@ def solve_method(cfg: DisplayConfig, target: np.ndarray, method: str = "fast", *
         raise VcsimError(f"a multilayer display needs at least 1 layer (got {layers})")
     if iterations is not None and iterations < 1:
         raise VcsimError(f"iterations must be >= 1 (got {iterations})")
+    if cfg.eye.chromatic and method not in METHODS:
+        raise VcsimError(f"a chromatic eye is solved by light-field prefiltering ({', '.join(METHODS)}), not {method}")
     if method in LAYERED_METHODS:
         return _solve_layered(cfg, target, method, layers=layers, virtual=virtual, partition=partition,
                               threshold=threshold, snr=snr, iterations=iterations, negative_light=negative_light)
-    P = LightFieldProjection(cfg)
+    P = projection_for(cfg)
     judged_cells(P)                                   # refuse a display too small to judge, before solving
+    target = colour_target(cfg, target)
     if method == "predistortion":
         from vcsim.solvers.predistortion import solve_predistortion
         result = solve_predistortion(P, target)
@@ -188,8 +192,8 @@ def write_demo(cfg: DisplayConfig, target_name: str, out: Path, bias: float = 0.
     to a temporary folder first and moved into place at the end, so a failure leaves nothing
     half-written.
     """
-    P = LightFieldProjection(cfg)
-    target = make_target(target_name, cfg.lightfield_width, cfg.lightfield_height)
+    P = projection_for(cfg)
+    target = colour_target(cfg, make_target(target_name, cfg.lightfield_width, cfg.lightfield_height))
     result = solve(P, target, bias=bias, progress=True)
     report, shown = evaluate(P, result, target)
     summary = {"config": cfg.name, "target": target_name, "bias": bias,

@@ -44,11 +44,12 @@ from vcsim.errors import VcsimError
 from vcsim.imageio import write_exr, write_png
 from vcsim.optics import geometry_report
 from vcsim.outputs import json_text, staged_folder
-from vcsim.projection import LightFieldProjection, judged_cells
+from vcsim.projection import judged_cells
 from vcsim.regime import regime_flags
 from vcsim.render import DEFAULT_SAMPLES, ESTIMATORS, render_perceived
 from vcsim.render.scene import exposure
 from vcsim.solvers import solve, uncorrected_pattern
+from vcsim.solvers.chromatic import colour_target, projection_for
 
 CASES = ("conventional", "uncorrected", "prefiltered")
 CONVENTIONAL_GAP_MM = 1e-3   # 1 um, the smallest gap a config holds: it shifts a landing point by < 0.2 um
@@ -169,8 +170,9 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
     if (model.panel, model.lightfield_width, model.lightfield_height) != (cfg.panel, cfg.lightfield_width,
                                                                            cfg.lightfield_height):
         raise VcsimError("the model and the rendered hardware must share the panel and the light-field grid")
-    P = LightFieldProjection(model)
-    P_conv = LightFieldProjection(conventional_config(model))
+    target = colour_target(model, target)
+    P = projection_for(model)
+    P_conv = projection_for(conventional_config(model))
     result = solve(P, target, bias=bias, progress=progress)
     shown = uncorrected_pattern(target, cfg.mask.pixels_per_pinhole)
     cases = {"conventional": (shown, P_conv, True, target),

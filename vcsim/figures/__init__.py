@@ -23,6 +23,7 @@ FIGURES = {
     "methods": "vcsim.figures.methods",
     "depth-range": "vcsim.figures.depth_range",
     "off-axis": "vcsim.figures.off_axis",
+    "chromatic": "vcsim.figures.chromatic",
 }
 FIGURE_OUTPUTS = ("png", "csv", "json")     # each figure writes NAME.png, NAME.csv, NAME.json
 

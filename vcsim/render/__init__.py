@@ -90,6 +90,10 @@ def render_perceived(cfg, pattern, *, estimator: str = "holes", samples: int | N
     from vcsim.render.photo import render_photograph
     if estimator not in ESTIMATORS:
         raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+    if cfg.eye.chromatic:
+        return _render_channels(cfg, pattern, estimator=estimator, samples=samples, seed=seed, passes=passes,
+                                conventional=conventional, film_px_per_cell=film_px_per_cell, variant=variant,
+                                progress=progress, holes_film=holes_film)
     samples = DEFAULT_SAMPLES[estimator] if samples is None else samples
     if estimator == "holes":
         return render_through_holes(cfg, pattern, rays_per_cell=samples, seed=seed, passes=passes,
@@ -97,3 +101,27 @@ def render_perceived(cfg, pattern, *, estimator: str = "holes", samples: int | N
                                     film_px_per_cell=film_px_per_cell if holes_film else None)
     return render_photograph(cfg, pattern, spp=samples, seed=seed, passes=passes, conventional=conventional,
                              film_px_per_cell=film_px_per_cell, variant=variant, progress=progress)
+
+
+def _render_channels(cfg, pattern, *, seed: int, **options):
+    """A chromatic eye's render: each colour channel rendered through that channel's eye
+    (:func:`vcsim.config.channel_configs`), with its own seeds, and stacked back into RGB."""
+    import numpy as np
+
+    from vcsim.config import channel_configs
+    from vcsim.render.photo import Photograph
+    pattern = np.asarray(pattern)
+    rgb = np.repeat(pattern[..., None], 3, axis=2) if pattern.ndim == 2 else pattern
+    photos = [render_perceived(channel, np.ascontiguousarray(rgb[..., c]), seed=seed * 3 + c, **options)
+              for c, channel in enumerate(channel_configs(cfg))]
+
+    def stack(name, axis):
+        parts = [getattr(photo, name) for photo in photos]
+        if any(part is None for part in parts):
+            return None
+        return np.stack([part.mean(axis=-1) if part.ndim == axis + 1 else part for part in parts], axis=axis)
+
+    first = photos[0]
+    return Photograph(film=stack("film", 2), perceived=stack("perceived", 2), variance=stack("variance", 2),
+                      spp=first.spp, passes=first.passes, seconds=sum(p.seconds for p in photos),
+                      variant=first.variant, pass_estimates=stack("pass_estimates", 3))

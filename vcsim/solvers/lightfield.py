@@ -191,8 +191,9 @@ def solve(P, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
 
     Parameters
     ----------
-    P : LightFieldProjection (or StackedProjection)
-        The operator from panel pixels to perceived cells.
+    P : LightFieldProjection, StackedProjection or ChannelProjection
+        The operator from panel pixels to perceived cells (a chromatic eye's ChannelProjection is
+        solved channel by channel).
     target : (h, w) or (h, w, 3) array
         The target i at the light-field resolution, linear radiance in [0, 1].
     bias : float
@@ -215,4 +216,7 @@ def solve(P, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
     """
     if method not in METHODS:
         raise VcsimError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+    from vcsim.solvers.chromatic import ChannelProjection, solve_channels
+    if isinstance(P, ChannelProjection):           # a chromatic eye: one grey solve per channel
+        return solve_channels(P, target, solve, bias=bias, method=method, progress=progress, **options)
     return METHODS[method](P, scaled_target(target, bias), progress=progress, **options)
