@@ -388,6 +388,12 @@ def cmd_validate(args) -> None:
         print(f"{name:<14}{r['psnr_db']:>12.2f}{r['ssim']:>8.3f}{p['psnr_db']:>13.2f}{p['ssim']:>8.3f}"
               f"{m[name]['agreement_psnr_db']:>14.2f}{m[name]['noise_floor_psnr_db']:>12.2f}"
               f"{100 * z['failing_fraction']:>13.2f}%  {'agrees within the noise' if z['passed'] else 'DISAGREES'}")
+    field = m["prefiltered"]["field"]
+    if cfg.eye.model == "schematic" and field["edges"]["cells"] and field["centre"]["cells"]:
+        c, e = field["centre"], field["edges"]
+        print(f"reduced (isoplanatic) eye model vs the exact-eye render, prefiltered: agreement "
+              f"{c['agreement_psnr_db']:.2f} dB at the centre (noise floor {c['noise_floor_psnr_db']:.2f}), "
+              f"{e['agreement_psnr_db']:.2f} dB at the edges (noise floor {e['noise_floor_psnr_db']:.2f})")
     _print_flags(m)
     print(f"wrote {out}/ (report.html, metrics.json, EXR + PNG images)" + (f" and {args.junit}" if args.junit else ""))
 

@@ -301,3 +301,33 @@ def cell_z_test(test, expected, variance, mask=None, *, dof: int | None = None, 
                   0.0 if not untested.any() else math.copysign(math.inf, float(diff.sum())))
     return ZTest(failing <= max_failing_fraction and abs(mean_z) <= global_z, failing, mean_z, p, z, level,
                  threshold, m, dof, int(untested.sum()))
+
+
+def noise_floor_psnr_db(variance, mask) -> float:
+    """PSNR an exact model would reach against a render with this per-cell variance."""
+    mean_var = float(np.mean(np.asarray(variance)[mask]))
+    return float("inf") if mean_var <= 0 else 10 * np.log10(1.0 / mean_var)
+
+
+CENTRE_FRACTION = 0.25      # the centre: cells within this fraction of the half-size of the display
+EDGE_FRACTION = 0.75        # the edges: judged cells beyond this fraction of it
+
+
+def field_agreement(rendered: np.ndarray, predicted: np.ndarray, variance: np.ndarray, mask: np.ndarray) -> dict:
+    """Agreement (PSNR, dB) and noise floor at the display's centre and at its edges.
+
+    A reduced (isoplanatic) eye model, as the analytic operator takes for a schematic eye, is
+    exact on the axis and ignores how the eye's aberrations change across the field: its error
+    against an exact-eye render grows towards the edges. Centre: judged cells whose larger
+    normalised coordinate max(|x| / (w/2), |y| / (h/2)) is below :data:`CENTRE_FRACTION`; edges:
+    above :data:`EDGE_FRACTION`.
+    """
+    h, w = mask.shape
+    y, x = np.mgrid[0:h, 0:w]
+    radius = np.maximum(np.abs(x + 0.5 - w / 2) / (w / 2), np.abs(y + 0.5 - h / 2) / (h / 2))
+    out = {}
+    for region, cells in (("centre", mask & (radius < CENTRE_FRACTION)), ("edges", mask & (radius > EDGE_FRACTION))):
+        out[region] = ({"cells": int(cells.sum()), "agreement_psnr_db": psnr_db(rendered, predicted, cells),
+                        "noise_floor_psnr_db": noise_floor_psnr_db(variance, cells)} if cells.any()
+                       else {"cells": 0})
+    return out

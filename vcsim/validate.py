@@ -61,12 +61,6 @@ def conventional_config(cfg: DisplayConfig) -> DisplayConfig:
                .replace("spacer", gap_mm=CONVENTIONAL_GAP_MM, index=1.0))
 
 
-def noise_floor_psnr_db(variance: np.ndarray, mask: np.ndarray) -> float:
-    """PSNR an exact model would reach against a render with this per-cell variance."""
-    mean_var = float(np.mean(variance[mask]))
-    return math.inf if mean_var <= 0 else 10 * math.log10(1.0 / mean_var)
-
-
 # Independent passes per render: the per-cell variance is estimated from them, so z is Student t
 # with PASSES - 1 degrees of freedom; 16 keeps the Sidak threshold near 8 (8 passes: ~17, a test
 # without power) while each pass keeps an 8 x 8 stratified pupil at 1024 rays per cell.
@@ -204,7 +198,7 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
                           "flip_error": float(np.nanmean(flip_predicted))},
             "reference": {"contrast": metrics.michelson_contrast(reference, mask), **_contrasts(reference, mask)},
             "agreement_psnr_db": metrics.psnr_db(rendered, predicted, mask),
-            "noise_floor_psnr_db": noise_floor_psnr_db(photo.variance, mask),
+            "noise_floor_psnr_db": metrics.noise_floor_psnr_db(photo.variance, mask),
             "model_error_rms": math.sqrt(max(0.0, mse - noise)),
             "z_test": {**test.summary(), "sidak_level": test.level, "z_threshold": test.z_threshold,
                        "dof": test.dof, "untested": test.untested, "max_abs_z": float(np.max(np.abs(test.z[tested]))),
@@ -213,6 +207,7 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
             "convergence": convergence(photo.pass_estimates, predicted, mask, photo.spp // photo.passes),
             "photo": {"source": "film" if estimator == "film" else "hole sampling",
                       "shape": list(photo.film.shape), "exposure": exposure(cfg, conventional)},
+            "field": metrics.field_agreement(rendered, predicted, photo.variance, mask),
             "render_seconds": photo.seconds,
         }
     summary.update({"cases": list(CASES), "config": cfg.name, "model": model.to_dict(), "hardware": cfg.to_dict(),

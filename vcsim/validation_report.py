@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from vcsim.config import DisplayConfig
+from vcsim.metrics import CENTRE_FRACTION, EDGE_FRACTION
 
 CASE_TITLES = {"conventional": "conventional display (the target, no mask)",
                "uncorrected": "light-field display, uncorrected (the target shown as is)",
@@ -57,6 +58,25 @@ def _interior_box(ax, judged: np.ndarray) -> None:
 Z_MAP_LIMIT = 5.0      # the z maps' colour range, +-: noise is a faint speckle, structure stands out
 PNG = {"pil_kwargs": {"compress_level": 3}}
 MAX_CIRCLED = 40       # failing cells circled on the z map (more would hide it)
+
+
+def _field_table(m: dict) -> str:
+    """Agreement at the display's centre and at its edges: where a reduced (isoplanatic) eye model,
+    which the solver takes for a schematic eye, stops matching an exact-eye render."""
+    rows = []
+    for name in _cases(m):
+        f = m[name]["field"]
+        cells = [f"<td>{f[r]['agreement_psnr_db']:.2f} / {f[r]['noise_floor_psnr_db']:.2f} ({f[r]['cells']})</td>"
+                 if f[r]["cells"] else "<td>&ndash;</td>" for r in ("centre", "edges")]
+        rows.append(f"<tr><td>{name}</td>{''.join(cells)}</tr>")
+    eye = m["hardware"]["eye"]["model"]
+    note = ("The rendered eye is the exact schematic eye, traced surface by surface; the analytic model reduces it to "
+            "its on-axis wavefront (isoplanatic), which ignores field dependence: the edges show what that costs."
+            if eye == "schematic" else
+            f"The {eye} eye model is isoplanatic in both halves, so centre and edges should agree alike.")
+    return (f"<p class=note>{note} Agreement / noise floor in dB (judged cells): centre = within "
+            f"{100 * CENTRE_FRACTION:.0f}% of the half-size, edges = beyond {100 * EDGE_FRACTION:.0f}%.</p>"
+            f"<table><tr><th>case</th><th>centre</th><th>edges</th></tr>{''.join(rows)}</table>")
 
 
 def _cases(m: dict) -> list[str]:
@@ -473,6 +493,8 @@ the rendered and the predicted perceived image (solid) and the render's noise at
 &radic;(mean per-pass variance / passes)). An exact model follows its noise floor down the &minus;1/2 slope; a wrong one
 levels off at its own error.</p>
 {_convergence_table(m)}
+<h2>Across the field</h2>
+{_field_table(m)}
 <h2>Target and pattern</h2>
 <table><tr><th>target</th><th>solved panel pattern</th></tr>
 <tr><td><img class=px src="target.png" alt="target"></td>

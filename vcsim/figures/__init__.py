@@ -24,6 +24,8 @@ FIGURES = {
     "depth-range": "vcsim.figures.depth_range",
     "off-axis": "vcsim.figures.off_axis",
     "chromatic": "vcsim.figures.chromatic",
+    "zernike-terms": "vcsim.figures.zernike_terms",
+    "astigmatism-range": "vcsim.figures.astigmatism_range",
 }
 FIGURE_OUTPUTS = ("png", "csv", "json")     # each figure writes NAME.png, NAME.csv, NAME.json
 

@@ -104,13 +104,14 @@ def otf(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return scipy.fft.fft2(padded)
 
 
-def perceived(image: np.ndarray, diameter_px: float) -> np.ndarray:
+def perceived(image: np.ndarray, diameter_px: float, kernel: np.ndarray | None = None) -> np.ndarray:
     """What the defocused eye sees of a conventional display showing ``image``.
 
-    Linear convolution with the disk PSF, black outside the display; (h, w) or (h, w, C).
+    Linear convolution with the disk PSF of ``diameter_px`` (or with ``kernel``, a PSF sampled on
+    the display grid, odd-sized, summing to 1), black outside the display; (h, w) or (h, w, C).
     """
     image = np.asarray(image, dtype=np.float64)
-    kernel = disk_kernel(diameter_px)
+    kernel = disk_kernel(diameter_px) if kernel is None else np.asarray(kernel, dtype=np.float64)
     if image.ndim == 3:
         kernel = kernel[:, :, None]
     out = scipy.signal.fftconvolve(image, kernel, mode="same", axes=(0, 1))
@@ -242,8 +243,9 @@ def normalize(pattern: np.ndarray) -> tuple[np.ndarray, bool]:
 def prefilter(target: np.ndarray, diameter_px: float, method: str = "wiener", *,
               negative_light: bool = False, threshold: float = DEFAULTS["threshold"],
               snr: float = DEFAULTS["snr"], iterations: int = DEFAULTS["iterations"],
-              weight: float = DEFAULTS["weight"], alpha: float = DEFAULTS["alpha"]) -> SingleLayerResult:
-    """Single-layer prefilter of ``target`` for a disk blur of ``diameter_px`` pixels.
+              weight: float = DEFAULTS["weight"], alpha: float = DEFAULTS["alpha"],
+              kernel: np.ndarray | None = None) -> SingleLayerResult:
+    """Single-layer prefilter of ``target`` for a disk blur of ``diameter_px`` pixels (or for ``kernel``).
 
     Parameters
     ----------
@@ -258,6 +260,8 @@ def prefilter(target: np.ndarray, diameter_px: float, method: str = "wiener", *,
         the sparse gradient prior.
     weight, alpha : gradient-prior weight lambda and exponent (Eq. 4.8; alpha = 2 smooth,
         alpha <= 1 sparse).
+    kernel : an aberrated eye's PSF sampled on the display grid (odd-sized, summing to 1), in place
+        of the disk (e.g. :func:`vcsim.eyes.geometric_psf` at the display's pixel pitch).
 
     Returns
     -------
@@ -270,7 +274,7 @@ def prefilter(target: np.ndarray, diameter_px: float, method: str = "wiener", *,
     target = np.asarray(target, dtype=np.float64)
     if target.ndim not in (2, 3) or not np.all(np.isfinite(target)):
         raise VcsimError("target must be a finite (h, w) or (h, w, C) image")
-    kernel = disk_kernel(diameter_px)
+    kernel = disk_kernel(diameter_px) if kernel is None else np.asarray(kernel, dtype=np.float64)
     pad = 2 * (kernel.shape[0] // 2) + 2
     h, w = target.shape[:2]
     widths = ((pad, pad), (pad, pad)) + (((0, 0),) if target.ndim == 3 else ())
@@ -321,7 +325,7 @@ def prefilter(target: np.ndarray, diameter_px: float, method: str = "wiener", *,
                      f"{hi - lo:.3g})")
     if diameter_px < 1.0 - 1e-6:
         flags.append(f"blur {diameter_px:.2f} px is below one pixel: little to correct")
-    seen = perceived(pattern, diameter_px)
+    seen = perceived(pattern, diameter_px, kernel)
     return SingleLayerResult(pattern, seen, target, method, float(diameter_px), not negative_light,
                              gain, time.perf_counter() - start, flags)
 
