@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from vcsim.cli import main
+from vcsim.config import load_config
 from vcsim.imageio import read_image, write_exr
 from vcsim.regress import CASES, case_config, load_reference, mask_shifted, prove, run_regression
 
@@ -20,7 +21,7 @@ def case(request):
 
 def test_references_are_committed_with_the_configs_that_made_them(case):
     name, ref = case
-    assert (REFS / name / "config.toml").read_text() == case_config(name).to_toml()
+    assert load_config(str(REFS / name / "config.toml")) == case_config(name)   # the same display and eye
     assert ref["reference"].shape == (case_config(name).lightfield_height, case_config(name).lightfield_width)
     assert np.all(ref["variance"] > 0)
 

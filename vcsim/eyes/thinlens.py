@@ -82,6 +82,8 @@ class ThinLensEye(Eye):
         self.wavelength_nm = self.reference_nm if wavelength_nm is None else check_wavelength_nm(wavelength_nm)
         self._vergence_ref = vergence
         self._vergence = vergence - chromatic_difference_d(self.reference_nm, self.wavelength_nm)
+        # the focus as given, for the contract's 1 - d_o/d_f bit for bit (at the reference wavelength)
+        self._focus_given = None if focus_mm is None or self.wavelength_nm != self.reference_nm else float(focus_mm)
 
     # -- focus ---------------------------------------------------------------------------------
     @property
@@ -111,7 +113,13 @@ class ThinLensEye(Eye):
 
     @property
     def blur_factor(self) -> float:
-        """``beta = 1 - d_o / d_f``: pupil offset A maps display point X to ``X - A beta``."""
+        """``beta = 1 - d_o / d_f``: pupil offset A maps display point X to ``X - A beta``.
+
+        With the focus given at the reference wavelength, exactly the floating-point value of
+        :func:`vcsim.optics.blur_factor` (the renderers' hole sampling relies on it).
+        """
+        if self._focus_given is not None:
+            return 1.0 - self.distance_mm / self._focus_given
         return 1.0 - self.distance_mm * self._vergence / 1000.0
 
     # -- interface -----------------------------------------------------------------------------

@@ -5,6 +5,12 @@
 needs a working libLLVM: LLVM 14 is refused and 15/16 abort at the first render on this code
 ("Cannot select: f32 = fminimum"); Debian's ``libllvm19`` works. Without one, vcsim says so in a
 line instead of crashing.
+
+The eye models other than the thin lens are vcsim's Python sensor plugins ``zernike_eye`` and
+``schematic_eye`` (:mod:`vcsim.render.sensors`), registered by :func:`use_variant` and, when a
+Mitsuba variant is already set, by ``import vcsim.render`` itself (:func:`register_plugins`): scenes
+that use them load only after ``import vcsim.render`` -- the ``mitsuba`` command alone cannot load
+Python plugins.
 """
 
 from __future__ import annotations
@@ -58,7 +64,17 @@ def use_variant(variant: str | None = None):
     if variant not in mi.variants():
         raise VcsimError(f"this Mitsuba build has no variant {variant} (it has: {', '.join(mi.variants())})")
     mi.set_variant(variant)
+    register_plugins(mi)
     return mi
+
+
+def register_plugins(mi=None) -> None:
+    """Register vcsim's Python sensors (``zernike_eye``, ``schematic_eye``, :mod:`vcsim.render.sensors`)
+    for Mitsuba's current variant. :func:`use_variant` calls it, and so does ``import vcsim.render``
+    when a variant is already set: scenes with those sensors load only after that (the ``mitsuba``
+    command alone cannot load Python plugins)."""
+    from vcsim.render.sensors import register
+    register(mi)
 
 
 ESTIMATORS = ("holes", "film")
@@ -125,3 +141,13 @@ def _render_channels(cfg, pattern, *, seed: int, **options):
     return Photograph(film=stack("film", 2), perceived=stack("perceived", 2), variance=stack("variance", 2),
                       spp=first.spp, passes=first.passes, seconds=sum(p.seconds for p in photos),
                       variant=first.variant, pass_estimates=stack("pass_estimates", 3))
+
+
+def _register_if_mitsuba_is_set() -> None:
+    import sys
+    mi = sys.modules.get("mitsuba")
+    if mi is not None and callable(getattr(mi, "variant", None)) and mi.variant():
+        register_plugins(mi)
+
+
+_register_if_mitsuba_is_set()

@@ -3,8 +3,11 @@
 Plain path tracing of the photograph sends ~96% of its camera rays into the printed mask
 (open-area fraction (s / k p)^2 = 3.7% on the prototype). The photograph's perceived image is an
 integral over pupil points A and display-plane points X of the radiance of the ray A -> X, binned
-by the perceived position P = X - (A - E)(1 - d_o / d_f); the film and the (A, X) parametrisations
-differ by a constant Jacobian, and the mask makes the integrand zero outside the holes. So this
+by the perceived position P the eye model gives it (:func:`perceived_positions`, the model's
+``landing_xy`` on Dr.Jit arrays: P = X - (A - E)(1 - d_o / d_f) for the thin lens, plus d_o grad
+W(A) for the Zernike eye, the exact trace for the schematic eye); the eye sensors' weights make
+the film and the (A, X) parametrisations agree (:mod:`vcsim.render.sensors`), and the mask makes
+the integrand zero outside the holes. So this
 estimator samples A uniformly on the pupil disk and X uniformly inside the holes (stratified:
 exactly R rays per hole and pass), asks Mitsuba's own integrator for the
 ray's radiance through the same scene (refraction, Fresnel and internal reflections of the spacer
@@ -31,7 +34,7 @@ import time
 import numpy as np
 
 from vcsim import memory
-from vcsim.config import DisplayConfig
+from vcsim.config import DisplayConfig, eye_model
 from vcsim.errors import VcsimError
 from vcsim.progress import progress_bar
 from vcsim.render import use_variant
@@ -41,12 +44,36 @@ from vcsim.render.scene import exposure, loaded_scene
 MAX_RAYS_PER_LAUNCH = 1 << 23
 
 
+def perceived_positions(mi, model, eye, x, y, ax, ay):
+    """Where ``model`` (a :class:`vcsim.eyes.Eye`) perceives the rays from pupil points A = (ax, ay)
+    (relative to the pupil centre) through display points X = (x, y) (Dr.Jit arrays), as NumPy
+    arrays on the display plane; NaN where a schematic eye's ray does not reach the retina.
+
+    The thin-lens and Zernike eyes are isoplanatic (``P - X`` does not depend on X), so their
+    landing is evaluated at X itself in the rays' precision: for the thin lens exactly the
+    arithmetic of ``X - A (1 - d_o/d_f)``. The schematic eye traces X relative to its axis (the
+    eye's offset), in double precision.
+    """
+    from vcsim.eyes import ThinLensEye
+    if isinstance(model, ThinLensEye):                  # ZernikeEye is one too: isoplanatic
+        px, py = model.landing_xy(ax, ay, x, y)
+        return np.array(px), np.array(py)
+    from vcsim.eyes.surfaces import drjit_namespace
+    f64 = mi.Float64
+    px, py = model.landing_xy(f64(ax), f64(ay), f64(x) - eye.offset_x_mm, f64(y) - eye.offset_y_mm,
+                              xp=drjit_namespace())
+    return np.array(px) + eye.offset_x_mm, np.array(py) + eye.offset_y_mm
+
+
 def _trace_holes(mi, scene, cfg: DisplayConfig, rows: np.ndarray, per_hole: int, seed: int,
-                 hole_mm: float, sub: int = 1) -> np.ndarray:
+                 hole_mm: float, sub: int = 1, model=None) -> np.ndarray:
     """Radiance summed per cell (h, w, 3) for ``per_hole`` rays through each hole in ``rows``;
-    with ``sub`` > 1 per sub-cell (h sub, w sub, 3), ``sub`` x ``sub`` squares per cell."""
+    with ``sub`` > 1 per sub-cell (h sub, w sub, 3), ``sub`` x ``sub`` squares per cell. ``model``:
+    the eye (:func:`vcsim.config.eye_model` of ``cfg.eye`` by default) that says where each ray is
+    perceived."""
     import drjit as dr
     w, h, kp, eye = cfg.lightfield_width, cfg.lightfield_height, cfg.pinhole_pitch_mm, cfg.eye
+    model = eye_model(eye) if model is None else model
     n = len(rows) * w * per_hole
     sampler = mi.load_dict({"type": "independent"})
     sampler.seed(seed, n)
@@ -65,13 +92,16 @@ def _trace_holes(mi, scene, cfg: DisplayConfig, rows: np.ndarray, per_hole: int,
     origin = mi.Point3f(eye.offset_x_mm + disk.x, eye.offset_y_mm + disk.y, eye.distance_mm)
     ray = mi.Ray3f(origin, dr.normalize(mi.Point3f(x, y, 0.0) - origin))
     radiance, _, _ = scene.integrator().sample(scene, sampler, ray)
-    # ---- the ray's perceived position and its cell ----
-    blur = 1.0 - eye.distance_mm / eye.focus_mm
-    px, py = np.array(x - disk.x * blur), np.array(y - disk.y * blur)
+    # ---- where the eye model perceives the ray, and its cell ----
+    px, py = perceived_positions(mi, model, eye, x, y, disk.x, disk.y)
     w, h = w * sub, h * sub
-    c = np.floor((px + cfg.width_mm / 2) / (kp / sub)).astype(np.int64)
-    r = np.floor((cfg.height_mm / 2 - py) / (kp / sub)).astype(np.int64)
-    inside = (c >= 0) & (c < w) & (r >= 0) & (r < h)
+    seen = np.isfinite(px) & np.isfinite(py)              # a schematic eye's ray may not reach the retina
+    px, py = np.where(seen, px, -np.inf), np.where(seen, py, np.inf)
+    with np.errstate(invalid="ignore"):
+        c = np.floor((px + cfg.width_mm / 2) / (kp / sub))
+        r = np.floor((cfg.height_mm / 2 - py) / (kp / sub))
+    inside = seen & (c >= 0) & (c < w) & (r >= 0) & (r < h)
+    c, r = np.where(inside, c, 0).astype(np.int64), np.where(inside, r, 0).astype(np.int64)
     cell = (r * w + c)[inside]
     values = np.array(radiance).reshape(3, -1)[:, inside]
     return np.stack([np.bincount(cell, weights=channel, minlength=w * h) for channel in values],
@@ -121,13 +151,14 @@ def render_through_holes(cfg: DisplayConfig, pattern: np.ndarray, *, rays_per_ce
     h, w = cfg.lightfield_height, cfg.lightfield_width
     start = time.perf_counter()
     estimates, film = [], None
+    model = eye_model(cfg.eye)
     with loaded_scene(mi, cfg, pattern, conventional=conventional) as scene:
         bar = progress_bar(passes * len(chunks), "render (hole sampling)", enabled=progress)
         for p in range(passes):
             total = 0.0
             for k, rows in enumerate(chunks):
                 total = total + _trace_holes(mi, scene, cfg, rows, per_pass, (seed * passes + p) * len(chunks) + k,
-                                             hole_mm, sub)
+                                             hole_mm, sub, model)
                 bar.update()
             if film_px_per_cell is not None:        # the photograph: a running sum over passes
                 scaled = total * (sub * sub * exposure(cfg, conventional) / (per_pass * transmission * passes))

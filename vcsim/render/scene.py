@@ -18,17 +18,23 @@ acrylic spacer   (index > 1) a dielectric slab of that index between z = -g + f 
                  air film f = 10 um on each side, so no two surfaces sit <= 1 um apart. The films
                  shift a landing point by 2 f (t_air - t_acrylic) <= 0.6 um at the prototype's
                  steepest rays (t: ray slope), < 1% of a pixel; the analytic model ignores them.
-eye camera       Mitsuba's ``thinlens`` sensor at (ex, ey, d_o), looking parallel to the axis,
-                 aperture radius a / 2, focus distance d_f; its film covers the
-                 display's cells with ``film_px_per_cell`` film pixels per light-field cell on
-                 the display plane (square pixels, box filter).
+eye camera       picked by ``eye.model`` (:func:`sensor_xml`): the thin lens is Mitsuba's
+                 ``thinlens`` sensor at (ex, ey, d_o), looking parallel to the axis, aperture
+                 radius a / 2, focus distance d_f; the Zernike and schematic eyes are vcsim's
+                 Python sensor plugins ``zernike_eye`` and ``schematic_eye``
+                 (:mod:`vcsim.render.sensors`; such a scene loads only after ``import
+                 vcsim.render``, the ``mitsuba`` command alone cannot load Python plugins), same
+                 frame and film. The film covers the display's cells with ``film_px_per_cell``
+                 film pixels per light-field cell on the display plane (square pixels, box
+                 filter; for every model a film sample is the perceived point on that plane).
 integrator       ``path``. Air gap: ``max_depth`` 1 (the only light is the panel, seen directly
                  through a hole; every other surface is black). Spacer: ``max_depth`` 8 with
                  Russian roulette off, enough for the slab's internal reflections (each bounce
                  pair weighs R^2 = 0.15% at n = 1.49).
 ================ ==================================================================================
 
-Approximations: geometric optics (no diffraction at the 75 um holes), an ideal thin-lens eye.
+Approximations: geometric optics (no diffraction at the 75 um holes); the eye as its model
+(:func:`vcsim.config.eye_model`) states it, rendered at one wavelength (``eye.wavelength_nm``).
 RGB stripes together with a fill factor below 1 are not modelled (refused with a message). The
 scene file takes ``$pattern`` (the panel texture, :func:`panel_texture`, path relative to the XML
 file) and ``$spp`` as parameters: ``mitsuba -D pattern=my.exr -D spp=64 scene.xml``.
@@ -42,6 +48,7 @@ as it is.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import tempfile
 from dataclasses import dataclass
@@ -242,6 +249,111 @@ def _mask(cfg: DisplayConfig, mesh: str) -> str:
             + _border(cfg))
 
 
+SENSOR_PLUGINS = {"zernike": "zernike_eye", "schematic": "schematic_eye"}   # vcsim/render/sensors.py
+
+
+def sensor_plugin(cfg: DisplayConfig) -> str | None:
+    """The vcsim sensor plugin the scene's eye needs (None: Mitsuba's own ``thinlens``)."""
+    return SENSOR_PLUGINS.get(cfg.eye.model)
+
+
+def _plugin_note(cfg: DisplayConfig) -> str:
+    plugin = sensor_plugin(cfg)
+    if plugin is None:
+        return ""
+    return (f"\n     The eye is vcsim's Python sensor plugin `{plugin}` (vcsim/render/sensors.py): this scene loads "
+            f"only after\n     `import vcsim.render` with a vectorised variant set (vcsim.render.use_variant); "
+            f"the `mitsuba` command\n     alone cannot load Python plugins.")
+
+
+def _lookat(eye) -> str:
+    return (f'        <transform name="to_world"><lookat origin="{_num(eye.offset_x_mm)}, {_num(eye.offset_y_mm)}, '
+            f'{_num(eye.distance_mm)}" target="{_num(eye.offset_x_mm)}, {_num(eye.offset_y_mm)}, 0" up="0, 1, 0"/>'
+            f'</transform>\n')
+
+
+def _film_xml(film: Film) -> str:
+    return (f'        <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>\n'
+            f'        <film type="hdrfilm">\n'
+            f'            <integer name="width" value="{film.width}"/>\n'
+            f'            <integer name="height" value="{film.height}"/>\n'
+            f'            <string name="pixel_format" value="rgb"/>\n'
+            f'            <rfilter type="box"/>\n'
+            f'        </film>\n    </sensor>\n')
+
+
+def schematic_rows(model) -> list[dict]:
+    """A :class:`vcsim.eyes.SchematicEye`'s surfaces as plain rows (what ``schematic_eye`` reads):
+    its media as constant indices at its wavelength; planes and unlimited apertures left out."""
+    indices = model.system.indices(model.wavelength_nm)
+    rows = []
+    for i, surface in enumerate(model.system.surfaces):
+        row = {"name": surface.name}
+        if math.isfinite(surface.radius_mm):
+            row["radius_mm"] = float(surface.radius_mm)
+        if surface.conic:
+            row["conic"] = float(surface.conic)
+        if surface.thickness_mm:
+            row["thickness_mm"] = float(surface.thickness_mm)
+        if i < len(model.system.surfaces) - 1:
+            row["index"] = float(indices[i + 1])
+        if surface.is_stop:
+            row["is_stop"] = True
+        if math.isfinite(surface.semi_diameter_mm):
+            row["semi_diameter_mm"] = float(surface.semi_diameter_mm)
+        rows.append(row)
+    return rows
+
+
+def sensor_xml(cfg: DisplayConfig, film: Film) -> str:
+    """The eye's ``<sensor>`` block (with its comment): Mitsuba's ``thinlens`` for the thin-lens eye,
+    vcsim's ``zernike_eye`` / ``schematic_eye`` plugins (:mod:`vcsim.render.sensors`) for the others.
+    All share ``film``'s geometry: square film pixels of ``film.pitch_mm`` on the display plane."""
+    from vcsim.config import eye_model
+    eye = cfg.eye
+    far = _num(10 * eye.distance_mm + 10 * cfg.spacer.gap_mm)
+    where = f'film {film.width}x{film.height}, {film.pitch_mm:.6g} mm per pixel on the display plane'
+    if eye.model == "thin-lens":
+        return (f'    <!-- eye: thin lens, pupil {eye.pupil_mm} mm at {eye.distance_mm} mm, '
+                f'focus {eye.focus_mm:.6g} mm; {where} -->\n'
+                f'    <sensor type="thinlens">\n'
+                f'        <float name="aperture_radius" value="{_num(eye.pupil_mm / 2)}"/>\n'
+                f'        <float name="focus_distance" value="{_num(eye.focus_mm)}"/>\n'
+                f'        <float name="fov" value="{_num(film.fov_x_deg)}"/>\n'
+                f'        <string name="fov_axis" value="x"/>\n'
+                f'        <float name="near_clip" value="1"/>\n'
+                f'        <float name="far_clip" value="{far}"/>\n'
+                + _lookat(eye) + _film_xml(film))
+    model = eye_model(eye)
+    plugin = sensor_plugin(cfg)
+    if eye.model == "zernike":
+        coeffs = ", ".join(_num(c) for c in model.wavefront_um)
+        return (f'    <!-- eye: Zernike, thin lens focused at {model.base_focus_mm:.6g} mm plus the OSA wavefront '
+                f'[{coeffs}] um, pupil {eye.pupil_mm} mm at {eye.distance_mm} mm; {where}.\n'
+                f'         vcsim Python plugin: load after `import vcsim.render` (not with `mitsuba` alone) -->\n'
+                f'    <sensor type="{plugin}">\n'
+                f'        <float name="aperture_radius" value="{_num(eye.pupil_mm / 2)}"/>\n'
+                f'        <float name="focus_distance" value="{_num(model.base_focus_mm)}"/>\n'
+                f'        <float name="distance" value="{_num(eye.distance_mm)}"/>\n'
+                f'        <string name="zernike_um" value="{coeffs}"/>\n'
+                f'        <float name="fov" value="{_num(film.fov_x_deg)}"/>\n'
+                f'        <float name="far_clip" value="{far}"/>\n'
+                + _lookat(eye) + _film_xml(film))
+    rows = json.dumps(schematic_rows(model), separators=(", ", ": "))
+    return (f'    <!-- eye: schematic ({getattr(model, "name", "schematic")}), traced through its surfaces at '
+            f'{model.wavelength_nm:g} nm, power {model.power_d:.6g} D, focus {model.focus_mm:.6g} mm, '
+            f'pupil {eye.pupil_mm} mm at {eye.distance_mm} mm; {where}.\n'
+            f'         vcsim Python plugin: load after `import vcsim.render` (not with `mitsuba` alone) -->\n'
+            f'    <sensor type="{plugin}">\n'
+            f'        <float name="aperture_radius" value="{_num(eye.pupil_mm / 2)}"/>\n'
+            f'        <float name="distance" value="{_num(eye.distance_mm)}"/>\n'
+            f'        <float name="wavelength" value="{_num(model.wavelength_nm)}"/>\n'
+            f'        <string name="surfaces" value={quoteattr(rows)}/>\n'
+            f'        <float name="fov" value="{_num(film.fov_x_deg)}"/>\n'
+            f'        <float name="far_clip" value="{far}"/>\n'
+            + _lookat(eye) + _film_xml(film))
+
+
 def scene_xml(cfg: DisplayConfig, *, conventional: bool = False, film_px_per_cell: int = 3,
               pattern: str = "pattern.exr", spp: int = 64, mask_mesh: str = "mask.ply") -> str:
     """Mitsuba 3 XML of the display (``conventional``: the panel at the mask plane, no mask).
@@ -251,7 +363,6 @@ def scene_xml(cfg: DisplayConfig, *, conventional: bool = False, film_px_per_cel
     """
     check_renderable(cfg)
     film = film_for(cfg, film_px_per_cell)
-    eye = cfg.eye
     spacer = cfg.spacer.index > 1 and not conventional
     depth = SPACER_MAX_DEPTH if spacer else 1
     panel_z = 0.0 if conventional else -cfg.spacer.gap_mm
@@ -262,33 +373,15 @@ def scene_xml(cfg: DisplayConfig, *, conventional: bool = False, film_px_per_cel
     integrator = ("path, max_depth 8, no Russian roulette: the acrylic slab's internal reflections"
                   if spacer else "path, max_depth 1: only the panel emits and it is seen directly")
     out = [f'<?xml version="1.0" encoding="utf-8"?>\n<!-- vcsim scene: {what}. Units: mm.\n'
-           f'     Generated by `vcsim scene` (see vcsim/render/scene.py for the model). -->\n'
+           f'     Generated by `vcsim scene` (see vcsim/render/scene.py for the model).{_plugin_note(cfg)} -->\n'
            f'<scene version="3.0.0">\n'
            f'    <default name="pattern" value={quoteattr(pattern)}/>\n'
            f'    <default name="spp" value="{int(spp)}"/>\n\n'
            f'    <!-- integrator: {integrator} -->\n'
            f'    <integrator type="path">\n        <integer name="max_depth" value="{depth}"/>\n'
            f'        <integer name="rr_depth" value="{depth + 1}"/>\n    </integrator>\n\n'
-           f'    <!-- eye: thin lens, pupil {eye.pupil_mm} mm at {eye.distance_mm} mm, focus {eye.focus_mm:.6g} mm; '
-           f'film {film.width}x{film.height}, {film.pitch_mm:.6g} mm per pixel on the display plane -->\n'
-           f'    <sensor type="thinlens">\n'
-           f'        <float name="aperture_radius" value="{_num(eye.pupil_mm / 2)}"/>\n'
-           f'        <float name="focus_distance" value="{_num(eye.focus_mm)}"/>\n'
-           f'        <float name="fov" value="{_num(film.fov_x_deg)}"/>\n'
-           f'        <string name="fov_axis" value="x"/>\n'
-           f'        <float name="near_clip" value="1"/>\n'
-           f'        <float name="far_clip" value="{_num(10 * eye.distance_mm + 10 * cfg.spacer.gap_mm)}"/>\n'
-           f'        <transform name="to_world"><lookat origin="{_num(eye.offset_x_mm)}, {_num(eye.offset_y_mm)}, '
-           f'{_num(eye.distance_mm)}" target="{_num(eye.offset_x_mm)}, {_num(eye.offset_y_mm)}, 0" up="0, 1, 0"/>'
-           f'</transform>\n'
-           f'        <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>\n'
-           f'        <film type="hdrfilm">\n'
-           f'            <integer name="width" value="{film.width}"/>\n'
-           f'            <integer name="height" value="{film.height}"/>\n'
-           f'            <string name="pixel_format" value="rgb"/>\n'
-           f'            <rfilter type="box"/>\n'
-           f'        </film>\n    </sensor>\n\n'
-           f'    <bsdf type="diffuse" id="black"><rgb name="reflectance" value="0"/></bsdf>\n\n'
+           + sensor_xml(cfg, film) + '\n'
+           + f'    <bsdf type="diffuse" id="black"><rgb name="reflectance" value="0"/></bsdf>\n\n'
            f'    <!-- panel: {cfg.width_mm:.6g} x {cfg.height_mm:.6g} mm at z = {panel_z:.6g} -->\n']
     texture = ('<emitter type="area"><texture type="bitmap" name="radiance">'
                '<string name="filename" value="$pattern"/><string name="filter_type" value="nearest"/>'
@@ -353,6 +446,10 @@ def scene_outputs(path, cfg: DisplayConfig, *, with_texture: bool = False, conve
 def loaded_scene(mi, cfg: DisplayConfig, pattern, *, conventional: bool = False, film_px_per_cell: int = 3):
     """Yield the Mitsuba scene of ``cfg`` showing ``pattern`` (panel-sized, linear; grey or RGB),
     written with its texture (and mask mesh) into a temporary folder."""
+    plugin = sensor_plugin(cfg)
+    if plugin is not None and mi.variant().startswith("scalar"):
+        raise VcsimError(f"the {cfg.eye.model} eye is rendered by vcsim's vectorised sensor plugin {plugin}: "
+                         "use a vectorised Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), not scalar_rgb")
     with tempfile.TemporaryDirectory(prefix="vcsim-scene-") as tmp:
         xml = Path(tmp) / "scene.xml"
         write_scene(xml, cfg, pattern=pattern, conventional=conventional, film_px_per_cell=film_px_per_cell)
