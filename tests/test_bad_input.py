@@ -167,6 +167,9 @@ CASES = {
     "bench operator unknown config": ["bench", "operator", "nosuch"],
     "bench render negative seed": ["bench", "render", "--seed", "-1"],
     "bench render into the current folder": ["bench", "render", "--out", "."],
+    "bench eye zero repeats": ["bench", "eye", "--repeats", "0"],
+    "bench eye into the current folder": ["bench", "eye", "--out", "."],
+    "bench eye negative seed": ["bench", "eye", "--seed", "-1"],
     # ---- config ----
     "config output exists": ["config", *IPOD, "-o", "existing.exr"],
 }

@@ -552,6 +552,20 @@ def cmd_bench_render(args) -> None:
         print(f"wrote {', '.join(str(out / name) for name in bench.RENDER_OUTPUTS)}")
 
 
+def cmd_bench_eye(args) -> None:
+    from vcsim import bench
+    out = claim_into_folder(args.out, bench.EYE_OUTPUTS, args.force, protected=[REFS])
+    result = bench.bench_eye(args.config, args.set, repeats=args.repeats, seed=args.seed, variant=args.variant,
+                             progress=not args.json)
+    with staged_files(out) as staging:
+        bench.write_bench_eye(staging, result)
+    if args.json:
+        print(json_text(result))
+    else:
+        print(bench.format_eye_table(result))
+        print(f"wrote {', '.join(str(out / name) for name in bench.EYE_OUTPUTS)}")
+
+
 def _parse_bench(sub) -> None:
     p = sub.add_parser("bench", help="side-by-side benchmarks")
     bench = p.add_subparsers(dest="what", required=True)
@@ -587,6 +601,17 @@ def _parse_bench(sub) -> None:
     _add_json(b, "the result")
     _add_force(b)
     b.set_defaults(func=cmd_bench_render)
+
+    b = bench.add_parser("eye", help="per eye model: build and solve time, rays per cell for 1%% noise, "
+                                     "the (reduced) model's error against an exact-eye render")
+    _add_config(b, optional=True)
+    b.add_argument("--out", default="bench-eye", help="output folder (default bench-eye)")
+    b.add_argument("--repeats", type=_count, default=3, help="timed repeats of build and solve (median)")
+    b.add_argument("--seed", type=_seed, default=0, help="render seed (default 0)")
+    b.add_argument("--variant", default=None, help="Mitsuba variant (default: llvm_ad_rgb on the CPU)")
+    _add_json(b, "the result")
+    _add_force(b)
+    b.set_defaults(func=cmd_bench_eye)
 
 
 # ---- parser and entry point ------------------------------------------------------------------
