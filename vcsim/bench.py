@@ -606,7 +606,7 @@ def bench_eye(config: str = "ipod-touch4", overrides=(), *, repeats: int = 3, se
     for name, sets in EYE_MODELS.items():
         full = load_config(config, list(overrides) + sets)
         target = make_target("camera", full.lightfield_width, full.lightfield_height)
-        build = _median_time(lambda: LightFieldProjection(full), repeats)
+        build = _median_time(partial(LightFieldProjection, full), repeats)
         P = LightFieldProjection(full)
         solve_s = statistics.median(solve(P, target).seconds for _ in range(repeats))
         bar.update()

@@ -112,6 +112,7 @@ class ReducedEye:
     attribute    meaning
     ============ =================================================================================
     model        ``eye.model`` it was reduced from
+    pupil_mm     entrance-pupil diameter a
     beta         (beta_x, beta_y): ``1 - d_o/d_f`` of the thin lens plus the c(2,0), c(2,2) terms
     residual     :class:`vcsim.eyes.ZernikeEye` of ``W_r`` focused on the display (``landing(A, 0)``
                  is ``L(A)``), or None
@@ -131,6 +132,7 @@ class ReducedEye:
     """
 
     model: str
+    pupil_mm: float
     beta: tuple[float, float]
     residual: object
     spread_mm: tuple[float, float]
@@ -143,8 +145,6 @@ class ReducedEye:
         """(x, y): the largest perceived offset from the chief ray, ``a/2 |beta| + spread``."""
         r = self.pupil_mm / 2
         return (r * abs(self.beta[0]) + self.spread_mm[0], r * abs(self.beta[1]) + self.spread_mm[1])
-
-    pupil_mm: float = 0.0
 
     def describe(self) -> dict:
         """Plain summary for reports."""
@@ -180,8 +180,9 @@ def _reduce(eye) -> ReducedEye:
         total = model.zernike_um(SCHEMATIC_TERMS)
         lens = ZernikeEye(model.pupil_mm, model.distance_mm, zernike_um=total, reference_nm=model.wavelength_nm)
         plate = total
-        field, note = "ignored", (f"isoplanatic reduction of the {getattr(model, 'name', 'schematic')} eye: its on-axis "
-                                  f"wavefront ({SCHEMATIC_TERMS} Zernike terms fitted to the exact trace, paraxial "
+        name = getattr(model, "name", "schematic")
+        field, note = "ignored", (f"isoplanatic reduction of the {name} eye: its on-axis wavefront "
+                                  f"({SCHEMATIC_TERMS} Zernike terms fitted to the exact trace, paraxial "
                                   "focus included); the field dependence of the traced eye is ignored")
     else:
         lens = model
@@ -201,22 +202,23 @@ def _reduce(eye) -> ReducedEye:
         grid = np.stack([r * np.cos(t), r * np.sin(t)], axis=-1).reshape(-1, 2)
         land = np.abs(residual.landing(grid, np.zeros_like(grid)))
         spread = tuple(float(v) * 1.02 + 1e-9 for v in land.max(axis=0))  # 2 %: between the samples
-    return ReducedEye(eye.model, beta, residual, spread, tuple(float(v) for v in lens.zernike_um(max(28, len(plate)))),
-                      field, note, pupil_mm=lens.pupil_mm)
+    coefficients = tuple(float(v) for v in lens.zernike_um(max(28, len(plate))))
+    return ReducedEye(eye.model, lens.pupil_mm, beta, residual, spread, coefficients, field, note)
 
 
 def _aberration_shifts(red: ReducedEye, cfg: DisplayConfig, quad: Quadrature,
-                       pupil_weight: np.ndarray, gauss: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The perceived displacement each (block, pupil cell, sub-sample) adds, per table axis.
+                       pupil_weight: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The perceived displacement the coupled aberration adds to each table sub-sample.
 
-    The pupil's ``pupil_cells`` columns (rows) are grouped into ``B = aberration_cells`` blocks. On
-    the x table, the sub-sample at pupil x-coordinate ``a_x`` in block row ``b`` is displaced by
-    ``L_x(a_x, a_y)`` averaged over the block row's ``a_y`` (the disk-weighted mean over its pupil
-    cells of the ``gauss``-point Gauss-Legendre mean over each cell): the exact displacement as a
-    function of the table's own coordinate, averaged over the other one within the block. Likewise
-    the y table (rows run downwards: ``a_y`` is minus the table coordinate, the displacement too).
-    Evaluation points are clamped to the pupil disk, so every displacement is a mean of values of
-    ``L`` on the pupil (bounded by :attr:`ReducedEye.spread_mm`).
+    The pupil's ``pupil_cells`` columns (rows) are grouped into ``B = aberration_cells`` blocks.
+    The x table holds every pupil column once per block row ("virtual" cells); its sub-samples at
+    pupil x-coordinate ``a_x`` take the exact displacement ``L_x(a_x, a_y)`` with ``a_y`` at the
+    lower and upper quartile of the block row's pupil area in that column (disk-weighted, uniform
+    within each pupil cell), alternately. Each table's own coordinate is thus sampled exactly and
+    the other one stratified over the block; what is lost is only the correlation of the x and y
+    displacements within a block. Likewise the y table (its rows run downwards: ``a_y`` is minus
+    the table coordinate, the displacement too). Points are clamped to the pupil disk, so every
+    displacement is a value of ``L`` on the pupil (bounded by :attr:`ReducedEye.spread_mm`).
 
     Returns
     -------
@@ -225,33 +227,37 @@ def _aberration_shifts(red: ReducedEye, cfg: DisplayConfig, quad: Quadrature,
     """
     n, m = quad.pupil_cells, quad.subsamples
     n_blocks = max(1, min(quad.aberration_cells, n))
+    n_q = min(2, m)                                                   # quartiles (one: the median)
     a = cfg.eye.pupil_mm
     cell_w = a / n
+    edges = np.linspace(-a / 2, a / 2, n + 1)
     own = -a / 2 + cell_w * (np.arange(n)[:, None] + (np.arange(m)[None, :] + 0.5) / m)      # (n, m)
-    t, wq = np.polynomial.legendre.leggauss(gauss)
-    other = -a / 2 + cell_w * (np.arange(n)[:, None] + (t[None, :] + 1) / 2)                 # (n, q)
     block = (np.arange(n) * n_blocks) // n
     members = (block[None, :] == np.arange(n_blocks)[:, None]).astype(float)               # (B, n)
+    pick = np.arange(m) % n_q                                         # sub-sample -> its quantile
 
-    def mean_landing(ax, ay):                     # L at display-frame pupil points, clamped to the disk
+    def quantiles(wb):               # (B, own, other) cell weights -> (B, own, m) other-coordinate
+        cdf = np.cumsum(wb, axis=2)
+        total = cdf[..., -1:]
+        cdf = np.divide(cdf, total, out=np.zeros_like(cdf), where=total > 0)
+        t = ((pick + 0.5) / n_q)[:, None]                                                  # (m, 1)
+        cell = np.minimum((cdf[..., None, :] < t).sum(axis=-1), n - 1)                     # (B, own, m)
+        prev = np.where(cell > 0, np.take_along_axis(cdf, np.maximum(cell - 1, 0), axis=2), 0.0)
+        here = np.take_along_axis(cdf, cell, axis=2)
+        frac = np.divide(t[:, 0] - prev, here - prev, out=np.full(cell.shape, 0.5), where=here > prev)
+        return edges[cell] + frac * cell_w
+
+    def landing(ax, ay):                     # L at display-frame pupil points, clamped to the disk
         pts = np.stack(np.broadcast_arrays(ax, ay), axis=-1)
         rad = np.hypot(pts[..., 0], pts[..., 1])
         pts = pts * np.minimum(1.0, (a / 2) / np.maximum(rad, 1e-300))[..., None]
         return red.residual.landing(pts, np.zeros_like(pts))
 
-    # x table: own = a_x (columns ix), other = a_y over rows iy (downward: a_y = -other)
-    lx = mean_landing(own[None, None, :, :], -other[:, :, None, None])[..., 0]              # (iy, q, ix, m)
-    row_mean_x = np.einsum("q,yqxm->yxm", wq / 2, lx)
-    # y table: own = a_y = -(row coordinate), other = a_x over columns ix
-    ly = mean_landing(other[:, :, None, None], -own[None, None, :, :])[..., 1]              # (ix, q, iy, m)
-    col_mean_y = -np.einsum("q,xqym->xym", wq / 2, ly)                                      # downward frame
     w = pupil_weight                                                                        # (ix, iy)
-    num_x = np.einsum("by,xy,yxm->bxm", members, w, row_mean_x)
-    den_x = (members @ w.T)[:, :, None]                                                     # (B, ix, 1)
-    num_y = np.einsum("bx,xy,xym->bym", members, w, col_mean_y)
-    den_y = (members @ w)[:, :, None]                                                       # (B, iy, 1)
-    extra_x = np.divide(num_x, den_x, out=np.zeros_like(num_x), where=den_x > 0)
-    extra_y = np.divide(num_y, den_y, out=np.zeros_like(num_y), where=den_y > 0)
+    other_x = quantiles(members[:, None, :] * w[None, :, :])      # (B, ix, m): row coordinate (down)
+    extra_x = landing(own[None], -other_x)[..., 0]
+    other_y = quantiles(members[:, None, :] * w.T[None, :, :])    # (B, iy, m): a_x
+    extra_y = -landing(other_y, -own[None])[..., 1]
     return extra_x, extra_y, block
 
 
@@ -288,7 +294,7 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     gap, n = cfg.spacer.gap_mm, cfg.spacer.index
     n_holes = n_px // k
     half_emit = 0.5 * p * math.sqrt(cfg.panel.fill_factor)
-    samples = quad.pupil_cells * quad.subsamples * (1 if extra is None else extra.shape[0])
+    samples = quad.pupil_cells * quad.subsamples if extra is None else extra.size
     memory.require(5 * 8 * n_holes * samples, f"the projection of a {n_px}-pixel panel row")
 
     # ---- pupil sub-samples (relative to the pupil centre) and chief landing per sample ----
@@ -319,22 +325,28 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
                    f"a {cfg.eye.pupil_mm:g} mm pupil at {cfg.eye.distance_mm:g} mm)")
 
     # ---- closed-form overlap: hole sub-interval ∩ "seen in cell" ∩ "lands in pixel" ----
-    pix = px_lo[:, None] + np.arange(n_pix)                          # (holes, n_pix)
-    pix_lo = ((pix * p + p / 2 - half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
-    pix_hi = ((pix * p + p / 2 + half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
-    lengths, cells, pixels = [], [], []
-    for dc in range(n_cell):                                         # ~10 cell offsets
-        cell = cell_lo + dc
-        seen_lo = (cell * kp - hole_x)[:, None, None] + shift        # (holes, cells, subs)
-        seen_hi = seen_lo + kp
-        lo = np.maximum(np.maximum(seen_lo[:, None], pix_lo)[..., None], hole_edges[:-1])
-        hi = np.minimum(np.minimum(seen_hi[:, None], pix_hi)[..., None], hole_edges[1:])
-        lengths.append(np.maximum(hi - lo, 0.0).mean(axis=3))       # (holes, n_pix, cells, hole)
-        cells.append(np.broadcast_to(cell[:, None], pix.shape))
-        pixels.append(pix)
-    length = np.concatenate(lengths, axis=1)
-    cell = np.concatenate(cells, axis=1)
-    pixel = np.concatenate(pixels, axis=1)
+    if extra is None:
+        pix = px_lo[:, None] + np.arange(n_pix)                      # (holes, n_pix)
+        pix_lo = ((pix * p + p / 2 - half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
+        pix_hi = ((pix * p + p / 2 + half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
+        lengths, cells, pixels = [], [], []
+        for dc in range(n_cell):                                     # ~10 cell offsets
+            cell = cell_lo + dc
+            seen_lo = (cell * kp - hole_x)[:, None, None] + shift    # (holes, cells, subs)
+            seen_hi = seen_lo + kp
+            lo = np.maximum(np.maximum(seen_lo[:, None], pix_lo)[..., None], hole_edges[:-1])
+            hi = np.minimum(np.minimum(seen_hi[:, None], pix_hi)[..., None], hole_edges[1:])
+            lengths.append(np.maximum(hi - lo, 0.0).mean(axis=3))   # (holes, n_pix, cells, hole)
+            cells.append(np.broadcast_to(cell[:, None], pix.shape))
+            pixels.append(pix)
+        length = np.concatenate(lengths, axis=1)
+        cell = np.concatenate(cells, axis=1)
+        pixel = np.concatenate(pixels, axis=1)
+    else:                # many virtual cells, each reaching few (cell, pixel) pairs: only those
+        length = _local_overlaps(shift, land0, land1, reach, hole_x, hole_edges, cell_lo, px_lo,
+                                 n_cell, n_pix, kp, p, s, half_emit)
+        cell = np.repeat(cell_lo[:, None] + np.arange(n_cell), n_pix, axis=1)    # dc-major pairs
+        pixel = np.tile(px_lo[:, None] + np.arange(n_pix), (1, n_cell))
 
     # ---- keep the pairs that carry light, padded to a common count ----
     inside = (cell >= 0) & (cell < n_holes) & (pixel >= 0) & (pixel < n_px)
@@ -346,6 +358,67 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     valid = take(used)
     length[~valid] = 0.0
     return _AxisTable(length, np.where(valid, take(cell), 0), np.where(valid, take(pixel), 0), valid)
+
+
+def _local_overlaps(shift, land0, land1, reach, hole_x, hole_edges, cell_lo, px_lo, n_cell: int, n_pix: int,
+                    kp: float, p: float, s: float, half_emit: float) -> np.ndarray:
+    """:func:`_axis_table`'s overlaps, each pupil cell looping over the few cells/pixels it reaches.
+
+    The same closed form as the thin-lens loop, evaluated per (hole, pupil cell) only on the
+    cells and pixels its own sub-samples can reach (a few, where the loop over the whole box of a
+    blurred, aberrated eye visits ~10 x ~5), and written into the box's (cell, pixel) slots.
+    Returns (holes, n_cell * n_pix, pupil cells, hole cells), pairs cell-major.
+    """
+    n_holes, n_v = land0.shape[:2]
+    n_h = hole_edges.size - 1
+    c_lo = np.floor((hole_x[:, None] - s / 2 - shift.max(axis=1)) / kp).astype(int)       # (holes, cells)
+    c_hi = np.floor((hole_x[:, None] + s / 2 - shift.min(axis=1)) / kp).astype(int)
+    q_lo = np.floor((land0 - reach).min(axis=2) / p).astype(int)
+    q_hi = np.floor((land0 + reach).max(axis=2) / p).astype(int)
+    n_lc, n_lp = int((c_hi - c_lo).max()) + 1, int((q_hi - q_lo).max()) + 1
+    out = np.zeros((n_holes, n_cell + n_lc, n_pix + n_lp, n_v, n_h))   # pads take the (zero) overshoot
+    hole_i, cell_i = np.arange(n_holes)[:, None], np.arange(n_v)[None, :]
+    for dq in range(n_lp):
+        pix = q_lo + dq                                                  # (holes, cells)
+        pix_lo = ((pix * p + p / 2 - half_emit)[..., None] - land0) / land1  # (holes, cells, subs)
+        pix_hi = ((pix * p + p / 2 + half_emit)[..., None] - land0) / land1
+        for dc in range(n_lc):
+            cell = c_lo + dc
+            seen_lo = (cell * kp - hole_x[:, None])[..., None] + shift
+            lo = np.maximum(np.maximum(seen_lo, pix_lo)[..., None], hole_edges[:-1])
+            hi = np.minimum(np.minimum(seen_lo + kp, pix_hi)[..., None], hole_edges[1:])
+            out[hole_i, cell - cell_lo[:, None], pix - px_lo[:, None], cell_i] = np.maximum(hi - lo, 0.0).mean(axis=2)
+    return out[:, :n_cell, :n_pix].reshape(n_holes, n_cell * n_pix, n_v, n_h)
+
+
+def _blocked_product(fy: np.ndarray, inner: np.ndarray, n_blocks: int, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """``fy @ inner`` for blocked tables, one block column of the pupil at a time.
+
+    The rows of ``inner = W^T fx^T`` of block column b only reach the x pairs that b's pupil
+    columns see (a few blocks each), and ``fy``'s columns of b are sparse; the x pairs are
+    reordered by which blocks see them, so each block's partial product adds into a few
+    contiguous column ranges (the blocks in a fixed order: the sums do not depend on threads).
+
+    Returns
+    -------
+    (y pairs, x pairs) weights with the x pairs in the new order, and each x pair's position.
+    """
+    span = fy.shape[1] // n_blocks
+    seen = (inner.reshape(n_blocks, span, -1) != 0).any(axis=1)                  # (blocks, x pairs)
+    order = np.lexsort(seen[::-1])                                               # block 0's bit most significant
+    inner, seen = inner[:, order], seen[:, order]
+    out = np.zeros((fy.shape[0], inner.shape[1]), dtype=dtype)
+    for b in range(n_blocks):
+        cols = np.flatnonzero(seen[b])
+        if cols.size == 0:
+            continue
+        part = sp.csr_matrix(fy[:, b * span:(b + 1) * span]) @ inner[b * span:(b + 1) * span, cols]
+        cut = np.flatnonzero(np.diff(cols) > 1) + 1                              # contiguous runs of cols
+        for lo, hi in zip(np.r_[0, cut], np.r_[cut, cols.size]):
+            out[:, cols[lo]:cols[lo] + hi - lo] += part[:, lo:hi]
+    position = np.empty_like(order)
+    position[order] = np.arange(order.size)
+    return out, position
 
 
 def _group_size(table: _AxisTable, n_cells: int) -> int:
@@ -415,7 +488,10 @@ class LightFieldProjection:
         self.perceived_shape = (cfg.lightfield_height, cfg.lightfield_width)
         self.pattern_shape = (cfg.panel.height_px, cfg.panel.width_px)
         h, w = self.perceived_shape
-        blur_cells = max(1.0, circle_of_confusion_mm(cfg.eye) / cfg.pinhole_pitch_mm)
+        # the eye: the thin lens as it always was, any other model in its isoplanatic reduced form
+        self.eye = red = None if cfg.eye.model == "thin-lens" else reduced_eye(cfg.eye)
+        blur_mm = circle_of_confusion_mm(cfg.eye) if red is None else 2 * max(red.blur_radius_mm)
+        blur_cells = max(1.0, blur_mm / cfg.pinhole_pitch_mm)
         memory.require(40.0 * h * w * blur_cells**2,       # each cell sees at least blur_cells^2 pinholes
                        f"the projection matrix (at least {h * w * blur_cells**2:.3g} non-zeros: {w}x{h} cells, "
                        f"each blurred over {blur_cells:.3g}^2 pinholes)")
@@ -436,11 +512,23 @@ class LightFieldProjection:
         norm = math.pi * a * a / 4 * pinhole_area_mm2(cfg.mask) * cfg.panel.fill_factor
         weight = np.kron(pupil_weight, hole_weight) / norm           # (x inner, y inner)
 
+        # ---- the aberration's x-y coupling: per-block displacements (virtual pupil cells) ----
+        beta_x = beta_y = extra_x = extra_y = None
+        if red is not None:
+            beta_x, beta_y = red.beta
+            if red.residual is not None:
+                n_blocks = max(1, min(quad.aberration_cells, quad.pupil_cells))
+                memory.require(3 * 8.0 * quad.pupil_cells**2 * quad.subsamples * max(4, n_blocks),
+                               f"the aberration's displacements on a {quad.pupil_cells}^2 pupil grid")
+                extra_x, extra_y, block = _aberration_shifts(red, cfg, quad, pupil_weight)
+
         # ---- per-axis overlaps; y runs downwards (row index), so the eye's y flips ----
-        tx = _axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, hole_edges)
-        ty = _axis_table(cfg, cfg.panel.height_px, -cfg.eye.offset_y_mm, quad, hole_edges)
+        tx = _axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, hole_edges, beta_x, extra_x)
+        ty = _axis_table(cfg, cfg.panel.height_px, -cfg.eye.offset_y_mm, quad, hole_edges, beta_y, extra_y)
         entries = float(h * w) * _group_size(tx, w) * _group_size(ty, h)
-        memory.require(4.0 * tx.valid.size * ty.valid.size + 40.0 * entries,
+        inner_size = float(ty.length[0, 0].size) * tx.valid.size      # W^T fx^T, dense (+ fy, sparse)
+        memory.require(4.0 * tx.valid.size * ty.valid.size + 40.0 * entries + 4.0 * inner_size
+                       + 12.0 * ty.length.size,
                        f"the projection matrix ({entries:.3g} non-zeros for {h}x{w} cells)")
         fx = tx.length.reshape(tx.valid.size, -1).astype(dtype)
         fy = ty.length.reshape(ty.valid.size, -1).astype(dtype)
@@ -450,14 +538,20 @@ class LightFieldProjection:
         # for. OpenBLAS's float32 GEMM is not: its AVX2 kernels round differently with 1 thread (a
         # Dask worker: OPENBLAS_NUM_THREADS=1) and with several (tests/test_sweep.py). fy is sparse
         # (a pair is seen from few pupil cells), so this is as fast as the GEMM.
-        inner = sp.csr_matrix(weight.T.astype(dtype)) @ np.ascontiguousarray(fx.T)
-        pair_weight = sp.csr_matrix(fy) @ inner
+        if extra_x is None:
+            inner = sp.csr_matrix(weight.T.astype(dtype)) @ np.ascontiguousarray(fx.T)
+            pair_weight = sp.csr_matrix(fy) @ inner
+        else:                                # each pupil cell's weight between its two virtual cells
+            weight_t = _block_weight(weight, block, quad.pupil_cells, extra_x.shape[0], hole_weight.shape[0])
+            inner = weight_t.astype(dtype) @ np.ascontiguousarray(fx.T)
+            pair_weight, x_position = _blocked_product(fy, inner, extra_x.shape[0], dtype)
 
         # ---- assemble CSR: one row per cell, entries grouped by the cell's x and y pairs ----
         gx, gy = _group_by_cell(tx, w), _group_by_cell(ty, h)        # -1 pads -> zero weight
         padded = np.pad(pair_weight, ((0, 1), (0, 1)))
         nx = np.int32(padded.shape[1])
-        data = np.take(padded, gy[:, None, :, None] * nx + gx[None, :, None, :])  # (h, w, Gy, Gx)
+        px = gx if extra_x is None else np.where(gx >= 0, x_position[gx], -1).astype(np.int32)
+        data = np.take(padded, gy[:, None, :, None] * nx + px[None, :, None, :])  # (h, w, Gy, Gx)
         col_x = np.append(tx.pixel.ravel(), 0).astype(np.int32)[gx]
         col_y = np.append(ty.pixel.ravel(), 0).astype(np.int32)[gy] * np.int32(cfg.panel.width_px)
         cols = col_y[:, None, :, None] + col_x[None, :, None, :]
@@ -510,19 +604,25 @@ def interior_cells(cfg: DisplayConfig) -> np.ndarray:
     """Boolean (h, w) mask of cells farther than the blur radius from the display edge.
 
     The margin adds the largest chief-ray landing offset (rays from edge pinholes can land
-    beyond the panel) and one pinhole pitch. All-ones patterns give 1 exactly here.
+    beyond the panel) and one pinhole pitch. All-ones patterns give 1 exactly here. The blur
+    radius is the thin lens's ``a |1 - d_o/d_f| / 2``; for another eye model, per axis, that of
+    its :class:`ReducedEye` (astigmatic lens plus the aberration's largest landing offset).
     """
     kp = cfg.pinhole_pitch_mm
     half = np.array([cfg.width_mm, cfg.height_mm]) / 2
     eye = np.array([cfg.eye.offset_x_mm, cfg.eye.offset_y_mm])
     reach = (half + np.abs(eye) + cfg.eye.pupil_mm / 2) / cfg.eye.distance_mm
     landing = refracted_offset(reach, cfg.spacer.gap_mm, cfg.spacer.index).max()
-    margin = circle_of_confusion_mm(cfg.eye) / 2 + landing + kp
+    if cfg.eye.model == "thin-lens":
+        margin_x = margin_y = circle_of_confusion_mm(cfg.eye) / 2 + landing + kp
+    else:
+        blur_x, blur_y = reduced_eye(cfg.eye).blur_radius_mm
+        margin_x, margin_y = blur_x + landing + kp, blur_y + landing + kp
     h, w = cfg.lightfield_height, cfg.lightfield_width
     x = (np.arange(w) + 0.5) * kp
     y = (np.arange(h) + 0.5) * kp
-    ok_x = (x > margin) & (x < w * kp - margin)
-    ok_y = (y > margin) & (y < h * kp - margin)
+    ok_x = (x > margin_x) & (x < w * kp - margin_x)
+    ok_y = (y > margin_y) & (y < h * kp - margin_y)
     return ok_y[:, None] & ok_x[None, :]
 
 
