@@ -13,6 +13,12 @@ The contract (geometric optics, thin-lens eye, no diffraction):
 * each perceived cell (one per pinhole) integrates the rays whose P falls in it, over pupil area
   x hole area, normalised so that an all-ones pattern gives exactly 1 in interior cells.
 
+Other eye models (``eye.model``, :func:`vcsim.config.eye_model`): a wavefront W over the pupil
+adds its slope, P = X - (A - E)(1 - d_o / d_f) + d_o grad W(A - E) (:meth:`vcsim.eyes.Eye.landing`;
+the OSA orientation is handled there); the refraction in the spacer depends on the geometric ray
+A -> X only. A schematic (ray-traced) eye enters in its isoplanatic reduced form, its on-axis
+wavefront (:class:`ReducedEye`: the reduced model ignores the field dependence).
+
 How it is computed. The integrand is a product of indicators: pupil disk x hole x "P in cell" x
 "ray lands in pixel". Along each axis the last three only involve that axis' coordinates, so on a
 grid of pupil cells the 4-D integral factorises into per-axis 1-D overlaps: for each pinhole
@@ -24,8 +30,20 @@ gives every pinhole's (cell, pixel) weights. The integral is exact for pupil cel
 and for the sum over cells (hence the all-ones identity); the only approximation is that a pupil
 cell cut by the pupil's rim is weighted by its area inside the disk.
 
-Approximations beyond the contract, tested in ``tests/test_projection.py`` against brute-force
-Monte Carlo with exact 3-D Snell refraction:
+An aberrated eye (:func:`reduced_eye`): defocus c(2,0) and 0/90 deg astigmatism c(2,2) only change
+the blur factor, per axis (beta_x != beta_y), and factorise exactly. The rest of the wavefront
+(oblique astigmatism, coma, trefoil, spherical, ...) couples x and y: its landing L(A) is added on
+blocks of the pupil grid (``Quadrature.aberration_cells`` across the pupil). The x table then
+holds each pupil column once per block row ("virtual" cells), each sub-sample displaced by the
+exact L_x at its own x and, alternately, the lower/upper quartile of the block row's y; the y
+table likewise; each pupil cell's weight joins its two virtual cells. The all-ones identity still
+holds exactly (the displacements only move the cell a ray is seen in); the approximation is the
+x-y correlation of the displacements within a block (0.1 % interior RMS for strong aberrations at
+the default 16 blocks, ``tests/test_projection_eyes.py``).
+
+Approximations beyond the contract, tested in ``tests/test_projection.py`` (and, for the eye
+models, ``tests/test_projection_eyes.py``) against brute-force Monte Carlo with exact 3-D Snell
+refraction:
 
 * refraction is applied per axis: the landing offset along x uses the exact Snell map of the
   ray's x-slope (and likewise y), which drops the cross-axis term of 3-D refraction (zero in air,
@@ -71,11 +89,12 @@ class Quadrature:
     pupil_cells      pupil grid cells across the pupil diameter              32
     subsamples       sub-samples per pupil cell along an axis (1-D overlaps) 8
     hole_cells       hole grid cells across a round pinhole (square: exact)  6
-    aberration_cells blocks across the pupil on which the part of an eye's   16
-                     wavefront slope that couples x and y (oblique
-                     astigmatism, coma, spherical, ...) is a function of
-                     one coordinate only (at most pupil_cells; thin lens,
-                     defocus and 0/90 deg astigmatism do not use it)
+    aberration_cells blocks across the pupil for the part of an eye's        16
+                     wavefront that couples x and y (oblique astigmatism,
+                     coma, spherical, ...): within a block its x-y
+                     correlation is dropped (at most pupil_cells; the
+                     thin lens, defocus and 0/90 deg astigmatism do not
+                     use it). Build time grows about linearly with it.
     ================ ====================================================== =======
     """
 
@@ -128,7 +147,10 @@ class ReducedEye:
     (:data:`SCHEMATIC_TERMS` terms) of the exact trace for the display point on its axis at
     ``distance_mm``, which carries its paraxial focus and its on-axis aberrations: **the reduced
     model ignores the field dependence** (off-axis astigmatism, coma, field curvature, distortion) of
-    the traced eye.
+    the traced eye. Measured for the Navarro eye focused at 450 mm on the iPod optics (random
+    per-pixel patterns, exact-trace Monte Carlo): its defocused blur's centroid moves towards the
+    axis by 0.7 % of the field (0.02 mm at 3 mm), so already 2 % interior RMS within 5 mm of the
+    axis; 8 % at the display's edge (8.5 deg), 13 % with the edge's 0.56 mm distortion.
     """
 
     model: str
@@ -376,6 +398,8 @@ def _local_overlaps(shift, land0, land1, reach, hole_x, hole_edges, cell_lo, px_
     q_lo = np.floor((land0 - reach).min(axis=2) / p).astype(int)
     q_hi = np.floor((land0 + reach).max(axis=2) / p).astype(int)
     n_lc, n_lp = int((c_hi - c_lo).max()) + 1, int((q_hi - q_lo).max()) + 1
+    memory.require(8.0 * n_holes * (n_cell + n_lc) * (n_pix + n_lp) * n_v * n_h + 40.0 * land0.size * n_h,
+                   f"the aberrated projection ({n_v} virtual pupil cells x {n_cell} cells x {n_pix} pixels)")
     out = np.zeros((n_holes, n_cell + n_lc, n_pix + n_lp, n_v, n_h))   # pads take the (zero) overshoot
     hole_i, cell_i = np.arange(n_holes)[:, None], np.arange(n_v)[None, :]
     for dq in range(n_lp):
@@ -479,6 +503,8 @@ class LightFieldProjection:
 
     ``apply`` maps (k h, k w[, C]) patterns to (h, w[, C]) perceived images, ``adjoint`` back;
     ``matrix`` is the explicit (h w) x (k h k w) scipy.sparse CSR matrix (row-major pixels).
+    ``eye`` is None for the thin lens (``eye.model = "thin-lens"``, the original code path), else
+    the :class:`ReducedEye` integrated (its ``describe()`` says what the reduction keeps).
     """
 
     def __init__(self, cfg: DisplayConfig, quadrature: Quadrature | None = None,
@@ -527,8 +553,8 @@ class LightFieldProjection:
         ty = _axis_table(cfg, cfg.panel.height_px, -cfg.eye.offset_y_mm, quad, hole_edges, beta_y, extra_y)
         entries = float(h * w) * _group_size(tx, w) * _group_size(ty, h)
         inner_size = float(ty.length[0, 0].size) * tx.valid.size      # W^T fx^T, dense (+ fy, sparse)
-        memory.require(4.0 * tx.valid.size * ty.valid.size + 40.0 * entries + 4.0 * inner_size
-                       + 12.0 * ty.length.size,
+        pairs = 4.0 * tx.valid.size * ty.valid.size * (1 if extra_x is None else 2)  # + a block's part
+        memory.require(pairs + 40.0 * entries + 4.0 * inner_size + 12.0 * ty.length.size,
                        f"the projection matrix ({entries:.3g} non-zeros for {h}x{w} cells)")
         fx = tx.length.reshape(tx.valid.size, -1).astype(dtype)
         fy = ty.length.reshape(ty.valid.size, -1).astype(dtype)

@@ -1,0 +1,289 @@
+"""The analytic operator with the Zernike and schematic eye models (``eye.model``).
+
+The contract for a wavefront W over the pupil (README "The forward model", :mod:`vcsim.eyes`): the ray
+from pupil point A through hole point X is perceived at P = X - (A - E)(1 - d_o/d_f) + d_o grad W(A - E)
+(``Eye.landing``); refraction in the spacer depends on the geometric ray A -> X only. Checked here
+against an independent forward-traced Monte Carlo that asks the eye package where each ray is seen.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import small_config
+from scipy.stats import qmc
+
+from vcsim.config import eye_model
+from vcsim.eyes import ZernikeEye
+from vcsim.eyes import zernike as zk
+from vcsim.projection import LightFieldProjection, Quadrature, interior_cells, reduced_eye
+
+
+def monte_carlo_perceived(cfg, pattern, landing=None, samples_per_hole: int = 2**15, seed: int = 0,
+                          isoplanatic: bool = True):
+    """Forward-traced randomised-QMC estimate of the perceived image for any eye model.
+
+    A copy of ``conftest.monte_carlo_perceived`` (pupil points uniform on the disk, hole points
+    uniform on the hole, exact 3-D Snell refraction in the spacer, 0 outside the panel or the
+    emitting square), except where the ray is seen: ``P = E + landing(A - E, X - E)`` with ``landing``
+    an :meth:`vcsim.eyes.Eye.landing` (None: the thin-lens contract). ``isoplanatic``: the model's
+    landing is ``X + landing(A - E, 0)`` (thin lens, Zernike eye), evaluated once for all pinholes.
+    """
+    p, k = cfg.panel.pitch_mm, cfg.mask.pixels_per_pinhole
+    kp, s, a = k * p, cfg.mask.pinhole_size_mm, cfg.eye.pupil_mm
+    h, w = cfg.lightfield_height, cfg.lightfield_width
+    W, H = cfg.width_mm, cfg.height_mm
+    d_o, d_f = cfg.eye.distance_mm, cfg.eye.focus_mm
+    g, n = cfg.spacer.gap_mm, cfg.spacer.index
+    eye = np.array([cfg.eye.offset_x_mm, cfg.eye.offset_y_mm])
+    u = qmc.Sobol(4, scramble=True, seed=seed).random(samples_per_hole)
+    rho, phi = a / 2 * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
+    rel = np.stack([rho * np.cos(phi), rho * np.sin(phi)], axis=1)      # A - E
+    pupil = eye + rel
+    if cfg.mask.pinhole_shape == "square":
+        xi = (u[:, 2:] - 0.5) * s
+    else:
+        r, t = s / 2 * np.sqrt(u[:, 2]), 2 * np.pi * u[:, 3]
+        xi = np.stack([r * np.cos(t), r * np.sin(t)], axis=1)
+    if landing is None:
+        offset = -rel * (1 - d_o / d_f)
+    elif isoplanatic:
+        offset = landing(rel, np.zeros_like(rel))
+    half_emit = 0.5 * np.sqrt(cfg.panel.fill_factor)
+    flat_pattern = pattern.reshape(k * h * k * w)
+    out = np.zeros(h * w)
+    for j in range(h):
+        for i in range(w):  # one pinhole at a time keeps memory small; rays are vectorised
+            centre = np.array([(i + 0.5) * kp - W / 2, H / 2 - (j + 0.5) * kp])
+            x = centre + xi
+            d = x - pupil                                   # lateral direction of travel
+            tan_theta = np.linalg.norm(d, axis=1) / d_o
+            sin_in = tan_theta / np.sqrt(1 + tan_theta**2) / n
+            tan_out = sin_in / np.sqrt(1 - sin_in**2)
+            unit = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+            land = x + unit * (g * tan_out)[:, None]
+            seen = x + offset if landing is None or isoplanatic else eye + landing(rel, x - eye)
+            fx, fy = (land[:, 0] + W / 2) / p, (H / 2 - land[:, 1]) / p
+            px, py = np.floor(fx).astype(int), np.floor(fy).astype(int)
+            with np.errstate(invalid="ignore"):             # a traced eye's failed rays are NaN: unseen
+                cx = np.floor((seen[:, 0] + W / 2) / kp)
+                cy = np.floor((H / 2 - seen[:, 1]) / kp)
+            ok = np.isfinite(cx) & np.isfinite(cy)
+            cx, cy = np.where(ok, cx, -1).astype(int), np.where(ok, cy, -1).astype(int)
+            ok &= ((px >= 0) & (px < k * w) & (py >= 0) & (py < k * h) & (cx >= 0) & (cx < w)
+                   & (cy >= 0) & (cy < h) & (np.abs(fx - px - 0.5) <= half_emit)
+                   & (np.abs(fy - py - 0.5) <= half_emit))
+            value = flat_pattern[py[ok] * k * w + px[ok]]
+            out += np.bincount(cy[ok] * w + cx[ok], weights=value, minlength=h * w) / samples_per_hole
+    return out.reshape(h, w) / cfg.panel.fill_factor
+
+
+def zernike_config(pinholes: int, coefficients: dict[int, float], *overrides: str):
+    """The iPod optics cut to ``pinholes`` squared with a Zernike eye of OSA ``{j: c_j um}``."""
+    c = [0.0] * (max(coefficients) + 1)
+    for j, v in coefficients.items():
+        c[j] = float(v)
+    return small_config(pinholes, "eye.model=zernike", f"eye.zernike_um={c}", *overrides)
+
+
+def interior_rms(a, b, inside):
+    return float(np.sqrt(np.mean((a[inside] - b[inside]) ** 2)) / b[inside].mean())
+
+
+def rng_pattern(P, seed=12345):
+    return np.random.default_rng(seed).random(P.pattern_shape)
+
+
+def hoa_mixture(rms_um: float = 0.25, seed: int = 7) -> dict[int, float]:
+    """Random 3rd-5th order aberrations (OSA j = 6...20) scaled to an HOA RMS of ``rms_um``."""
+    c = np.random.default_rng(seed).standard_normal(15)
+    c *= rms_um / np.sqrt(np.sum(c**2))          # orthonormal basis: RMS = sqrt(sum c_j^2)
+    return {6 + i: float(v) for i, v in enumerate(c)}
+
+
+# ---- 5. the thin-lens default is unchanged, bit for bit --------------------------------------
+
+#: sha256 (first 16 hex digits) of the float32 CSR data + indices + indptr built by the code before
+#: the eye models (commit 2228f02, vcsim/projection.py), and its number of interior cells.
+#: Produced on x86-64 (NumPy 2.4); NumPy's transcendental kernels may round an ulp differently
+#: on another CPU, which would show here first.
+THIN_LENS_REFERENCE = {
+    ("ipod-touch4", (), None): ("927796a5fda37bd2", 20292),
+    ("tablet-300ppi", (), None): ("e0f49462672ee118", 58564),
+    ("ipod-touch4", ("spacer.index=1.49", "eye.offset_x_mm=6", "eye.offset_y_mm=-4", "eye.focus_mm=180"), 20):
+        ("57f2bace25c9f545", 144),
+    ("tablet-300ppi", ("mask.pinhole_shape=circle", "mask.pinhole_size_mm=0.2", "panel.fill_factor=0.7"), 16):
+        ("286a6b176fb90cb3", 36),
+}
+
+
+@pytest.mark.parametrize("case", THIN_LENS_REFERENCE, ids=lambda c: f"{c[0]}{'' if c[2] is None else '-crop'}")
+def test_thin_lens_operator_is_bit_for_bit_the_pre_eye_model_one(case):
+    import hashlib
+
+    from vcsim.config import load_config
+    name, overrides, crop = case
+    cfg = load_config(name, list(overrides))
+    cfg = cfg if crop is None else cfg.cropped(crop)
+    assert cfg.eye.model == "thin-lens"
+    P = LightFieldProjection(cfg)
+    assert P.eye is None                                   # the literal thin-lens path
+    m = P.matrix
+    digest = hashlib.sha256(m.data.tobytes() + m.indices.tobytes() + m.indptr.tobytes()).hexdigest()[:16]
+    assert (digest, int(P.interior().sum())) == THIN_LENS_REFERENCE[case]
+
+
+# ---- 1. pure defocus is the thin lens with a shifted prescription ------------------------------
+
+@pytest.mark.parametrize("c20", [0.4, -0.4])
+def test_pure_defocus_is_the_thin_lens_whose_prescription_differs_by_m(c20):
+    cfg = zernike_config(16, {4: c20})
+    r = cfg.eye.pupil_mm / 2
+    m = zk.power_vector([0, 0, 0, 0, c20], r)[0]                         # M = -4 sqrt(3) c20 / r^2
+    assert m == pytest.approx(-4 * math.sqrt(3) * c20 / r**2)
+    assert eye_model(cfg.eye).refraction()["M"] == pytest.approx(cfg.eye.prescription_d + m)
+    thin = small_config(16, f"eye.prescription_d={cfg.eye.prescription_d + m!r}")
+    A = LightFieldProjection(cfg, dtype=np.float64).sparse()
+    B = LightFieldProjection(thin, dtype=np.float64).sparse()
+    assert reduced_eye(cfg.eye).residual is None                         # defocus factorises
+    assert abs(A - B).max() <= 1e-9 * abs(B).max()
+    base = LightFieldProjection(small_config(16), dtype=np.float64).sparse()
+    assert abs(A - base).max() > 0.05 * abs(base).max()                  # and it is not the base eye
+
+
+# ---- 2. 0/90 degree astigmatism: one thin lens per meridian ------------------------------------
+
+def test_an_astigmat_sees_vertical_lines_through_its_horizontal_meridian():
+    """Pure c(2,2): a pattern constant along y is seen as the thin lens of the x meridian sees it
+    (power M + J0 there, M - J0 along y), exactly, in the interior of both."""
+    c22 = 0.5
+    cfg = zernike_config(16, {5: c22})
+    red = reduced_eye(cfg.eye)
+    assert red.residual is None and red.beta[0] != red.beta[1]         # the factorised path
+    _, j0, _ = zk.power_vector([0, 0, 0, 0, 0, c22], cfg.eye.pupil_mm / 2)
+    P = LightFieldProjection(cfg, dtype=np.float64)
+    rng = np.random.default_rng(3)
+    k = cfg.mask.pixels_per_pinhole
+    for sign, pattern in ((+1, np.repeat(rng.random((1, 16 * k)), 16 * k, axis=0)),     # constant in y
+                          (-1, np.repeat(rng.random((16 * k, 1)), 16 * k, axis=1))):    # constant in x
+        thin = LightFieldProjection(small_config(16, f"eye.prescription_d={cfg.eye.prescription_d + sign * j0!r}"),
+                                    dtype=np.float64)
+        inside = P.interior() & thin.interior()
+        assert inside.sum() >= 16
+        assert np.abs(P.apply(pattern) - thin.apply(pattern))[inside].max() < 1e-12
+    # the same astigmatism as a clinical cylinder at axis 0 (J0 = -C/2) is the same operator
+    cyl = small_config(16, "eye.model=zernike", f"eye.cylinder_d={-2 * j0!r}", "eye.axis_deg=0")
+    assert eye_model(cyl.eye).wavefront_um[5] == pytest.approx(c22)
+    A, B = P.sparse(), LightFieldProjection(cyl, dtype=np.float64).sparse()
+    assert abs(A - B).max() <= 1e-9 * abs(A).max()
+
+
+def test_x_y_orientation_follows_the_transposed_display():
+    """Transposing a square on-axis display maps display (x, y) to (-y, -x), i.e. OSA (x, y) to
+    (y, x): vertical coma (j = 7) becomes horizontal coma (j = 8), c(2,2) changes sign, c(2,-2)
+    stays, trefoil Z(3,3) becomes -Z(3,-3); the operators must agree on transposed images."""
+    rng = np.random.default_rng(5)
+    pattern = rng.random((80, 80))
+    for a, b in (({7: 0.4}, {8: 0.4}), ({5: 0.5, 9: 0.2}, {5: -0.5, 6: -0.2}), ({3: 0.5}, {3: 0.5})):
+        Pa = LightFieldProjection(zernike_config(16, a), dtype=np.float64)
+        Pb = LightFieldProjection(zernike_config(16, b), dtype=np.float64)
+        np.testing.assert_allclose(Pb.apply(pattern.T), Pa.apply(pattern).T, rtol=0, atol=1e-12)
+
+
+# ---- 3. against an independent brute-force Monte Carlo -----------------------------------------
+
+def schematic_reduced_landing(cfg):
+    """The reduced (isoplanatic) schematic eye built from vcsim.eyes alone: the Zernike eye of its
+    on-axis wavefront (66 OSA terms, defocus relative to the display included)."""
+    traced = eye_model(cfg.eye)
+    return ZernikeEye(traced.pupil_mm, traced.distance_mm, zernike_um=traced.zernike_um(66)).landing
+
+
+MC_CASES = {   # (config, the eye whose landing the Monte Carlo asks)
+    "vertical astigmatism c(2,2) 0.5 um": lambda: zernike_config(20, {5: 0.5}),
+    "vertical coma c(3,-1) 0.4 um": lambda: zernike_config(20, {7: 0.4}),
+    "oblique astigmatism c(2,-2) 0.5 um": lambda: zernike_config(20, {3: 0.5}),
+    "spherical c(4,0) 0.3 um + defocus 0.5 um": lambda: zernike_config(20, {4: 0.5, 12: 0.3}),
+    "random 3rd-5th order, RMS 0.25 um": lambda: zernike_config(20, hoa_mixture(0.25)),
+    "Navarro eye, reduced model": lambda: small_config(20, "eye.model=schematic"),
+}
+
+
+@pytest.mark.parametrize("name", MC_CASES)
+def test_matches_brute_force_monte_carlo(name):
+    cfg = MC_CASES[name]()
+    landing = schematic_reduced_landing(cfg) if cfg.eye.model == "schematic" else eye_model(cfg.eye).landing
+    P = LightFieldProjection(cfg, dtype=np.float64)
+    pattern = rng_pattern(P)
+    reference = monte_carlo_perceived(cfg, pattern, landing)
+    inside = P.interior()
+    assert inside.sum() >= 36
+    assert interior_rms(P.apply(pattern), reference, inside) < 0.01
+    if name.startswith("vertical coma"):     # the comparison sees orientation: mirrored coma fails
+        mirrored = LightFieldProjection(zernike_config(20, {7: -0.4}), dtype=np.float64)
+        assert interior_rms(mirrored.apply(pattern), reference, inside) > 0.03
+
+
+# ---- 4. the operator's identities with an aberrated eye ----------------------------------------
+
+def test_adjoint_holds_to_1e_12_with_an_aberrated_eye():
+    cfg = zernike_config(14, {3: 0.3, 7: 0.3, 12: 0.2}, "spacer.index=1.49", "eye.offset_x_mm=4",
+                         "eye.offset_y_mm=-3")
+    P = LightFieldProjection(cfg, dtype=np.float64)
+    rng = np.random.default_rng(9)
+    x, y = rng.random(P.pattern_shape + (3,)), rng.random(P.perceived_shape + (3,))
+    lhs, rhs = np.vdot(P.apply(x), y), np.vdot(x, P.adjoint(y))
+    assert abs(lhs - rhs) <= 1e-12 * abs(lhs)
+
+
+COMA_SPHERICAL = ("eye.focus_mm=270", "eye.model=zernike", "eye.zernike_um=[0,0,0,0,0,0,0,0.5,0,0,0,0,0.4]")
+
+
+@pytest.mark.parametrize("overrides", [
+    COMA_SPHERICAL,                                # little defocus: the blur is mostly the aberration's
+    COMA_SPHERICAL + ("spacer.index=1.49", "eye.offset_x_mm=7", "eye.offset_y_mm=5"),
+    ("eye.model=schematic",),
+    ("eye.model=schematic", "eye.accommodation_d=0", "eye.pupil_mm=7"),
+], ids=["coma+spherical", "coma+spherical, acrylic, off-axis", "navarro", "navarro relaxed, 7 mm"])
+def test_all_ones_pattern_is_one_in_the_interior(overrides):
+    cfg = small_config(28, *overrides)
+    P = LightFieldProjection(cfg, dtype=np.float64)
+    perceived = P.apply(np.ones(P.pattern_shape))
+    inside = P.interior()
+    assert inside.sum() >= 16
+    assert np.abs(perceived[inside] - 1).max() < 1e-12
+    assert perceived.min() >= 0 and perceived.max() <= 1 + 1e-12     # edges may only darken
+    if cfg.eye.model == "zernike":      # the aberration's spread is needed: the lens's margin is not enough
+        lens_only = interior_cells(small_config(28, *[o for o in overrides if "zernike" not in o]))
+        assert np.abs(perceived[lens_only] - 1).max() > 1e-3
+
+
+def test_default_quadrature_is_converged_for_an_aberrated_eye():
+    cfg = zernike_config(14, {3: 0.3, 8: 0.4, 12: 0.2})
+    x = np.random.default_rng(11).random((70, 70))
+    coarse = LightFieldProjection(cfg, dtype=np.float64).apply(x)
+    fine = LightFieldProjection(cfg, Quadrature(pupil_cells=64, subsamples=8, aberration_cells=64),
+                                dtype=np.float64).apply(x)
+    assert np.abs(coarse - fine).max() < 2e-3
+
+
+def test_schematic_eye_is_reduced_to_its_on_axis_wavefront():
+    cfg = small_config(12, "eye.model=schematic")
+    traced, red = eye_model(cfg.eye), reduced_eye(cfg.eye)
+    assert red.field == "ignored" and "field dependence" in red.note
+    P = LightFieldProjection(cfg)
+    assert P.eye is red and P.eye.describe()["field_dependence"] == "ignored"
+    # the reduced model lands the on-axis point's rays where the exact trace does (< 0.1 um) ...
+    r = traced.pupil_radius_mm * np.sqrt(np.linspace(0, 1, 17))[:, None]
+    t = np.linspace(0, 2 * np.pi, 25)[None, :]
+    a = np.stack([r * np.cos(t), r * np.sin(t)], axis=-1).reshape(-1, 2)
+    reduced = np.stack([a[:, 0] * -red.beta[0], a[:, 1] * -red.beta[1]], axis=-1) + red.residual.landing(a, 0 * a)
+    assert np.abs(reduced - traced.landing(a, 0 * a)).max() < 1e-4
+    # ... and carries the traced eye's paraxial focus: the rho^2 coefficient of its rotationally
+    # symmetric terms is the paraxial defocus, -Rx r^2 / 2 (um, r in mm) with Rx = 1000/d_o - 1000/d_f
+    assert red.beta[0] == pytest.approx(red.beta[1], abs=1e-9)
+    c = np.asarray(red.zernike_um)
+    rho2 = sum(zk.normalisation(n, 0) * dict(zk.radial_coefficients(n, 0))[1] * c[zk.osa_index(n, 0)]
+               for n in range(2, 11, 2))
+    rx = 1000 / cfg.eye.distance_mm - 1000 / traced.focus_mm
+    assert rho2 == pytest.approx(-rx * traced.pupil_radius_mm**2 / 2, rel=1e-3)
