@@ -69,3 +69,13 @@ def test_psf_in_focus_is_airy_and_strongly_defocused_is_the_geometric_disk(tmp_p
     assert blur["ee50_radius_mm"]["geometric"] == pytest.approx(disk_radius / math.sqrt(2), rel=0.05)
     for name in ("psf_geometric.png", "psf_fourier.png", "psf.png", ".vcsim-output.json"):
         assert (tmp_path / "blur" / name).is_file()
+
+
+def test_the_camera_preset_is_a_50mm_f8_lens_focused_at_450mm(capsys):
+    """The seed photographed through a 50 mm f/8 lens: a thick N-BK7 singlet of f = 50 mm at 587.6 nm
+    (about 20 D), a 6.25 mm entrance pupil, the sensor at the image of the 450 mm plane."""
+    e = run_json(capsys, "eye", "ipod-touch4-camera", "--json")
+    assert e["model"] == "schematic" and e["pupil_mm"] == 6.25 and e["accommodation_d"] is None
+    assert e["focus_mm"] == pytest.approx(450, rel=1e-9)
+    assert e["power_d"] == pytest.approx(20.0, abs=0.1)
+    assert e["refraction"]["M"] == pytest.approx(1000 / 250 - 1000 / 450, abs=0.1)

@@ -27,7 +27,7 @@ import tomli_w
 
 from vcsim.errors import VcsimError, one_line
 
-PRESETS = ("ipod-touch4", "tablet-300ppi")
+PRESETS = ("ipod-touch4", "tablet-300ppi", "ipod-touch4-camera")
 PINHOLE_SHAPES = ("square", "circle")
 SUBPIXEL_LAYOUTS = ("none", "rgb-stripes")
 EYE_MODELS = ("thin-lens", "zernike", "schematic")

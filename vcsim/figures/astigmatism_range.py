@@ -6,7 +6,9 @@ The eye is a Zernike eye (thin lens focused at the display's distance d plus a c
 the PSF stretches into ellipses along one axis, then the other (Fig. 8.7). A pattern solved at one
 distance s is judged at every viewing distance v (the matrix of Fig. 8.8); the stacked pattern is
 solved once for all the distances (:mod:`vcsim.solvers.stacked`, as the thesis' extended depth of
-field) and judged at the same v. PSNR against the scaled target (bias 0.2) over the judged cells.
+field) and judged at the same v. PSNR against the scaled target (bias 0.2) over the judged cells. Each viewing distance is also
+rendered with Mitsuba through the same eye (hole sampling), for the pattern solved there and for
+the stacked one (in the JSON and on the chart; the CSV holds the analytic matrix).
 """
 
 from __future__ import annotations
@@ -28,12 +30,28 @@ CYLINDER_D = -1.5
 AXIS_DEG = 90.0
 RANGE = (0.85, 0.925, 1.0, 1.075, 1.15)          # x the display distance
 QUICK_PINHOLES = 40
+RAYS_PER_CELL = 1024
 
 
 def astigmatic(cfg):
     """``cfg``'s eye as an astigmat: lens focused on the display, a ``CYLINDER_D`` x ``AXIS_DEG`` cylinder."""
     return cfg.replace("eye", model="zernike", focus_mm=cfg.eye.distance_mm, cylinder_d=CYLINDER_D,
                        axis_deg=AXIS_DEG, zernike_um=[])
+
+
+def _rendered(eyes, patterns, goal) -> dict:
+    """PSNR of Mitsuba renders at each viewing distance: the pattern solved there, and the stacked one."""
+    from vcsim import metrics
+    from vcsim.projection import judged_cells
+    from vcsim.render import render_perceived
+    out = {"diagonal": [], "stacked": []}
+    for i, eye in enumerate(eyes):
+        mask = judged_cells(eye)
+        for key, pattern in (("diagonal", patterns[i]), ("stacked", patterns[-1])):
+            photo = render_perceived(eye, np.clip(pattern, 0, 1).astype(np.float32), samples=RAYS_PER_CELL,
+                                     seed=2 * i + (key == "stacked"), progress=False)
+            out[key].append(metrics.psnr_db(photo.perceived, goal, mask))
+    return out
 
 
 def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict:
@@ -50,6 +68,7 @@ def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict
         judged = sweep.map(judge_task, eyes, shared=([s["pattern"] for s in solved], goal), desc="judge")
     psnr = np.array([row["psnr_db"] for row in judged])       # [viewed, solved (+ stacked last)]
     single, stacked = psnr[:, :-1].T, psnr[:, -1]             # single[solved, viewed]
+    rendered = _rendered(eyes, [s["pattern"] for s in solved], goal)
     rows = [[f"{s:.3f}", f"{v:.3f}", f"{single[i, j]:.4f}", f"{stacked[j]:.4f}"]
             for i, s in enumerate(distances) for j, v in enumerate(distances)]
 
@@ -61,6 +80,8 @@ def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict
     for i, s in enumerate(distances):
         right.plot(distances, single[i], "o-", lw=1, alpha=0.6, label=f"solved at {s:.0f} mm")
     right.plot(distances, stacked, "ks-", lw=2, label=f"stacked {distances[0]:.0f}-{distances[-1]:.0f} mm")
+    right.plot(distances, rendered["diagonal"], "r*", ms=9, label="rendered: solved where viewed")
+    right.plot(distances, rendered["stacked"], "kx", ms=9, label="rendered: stacked")
     right.set(xlabel="viewed at (mm)", ylabel="PSNR (dB)",
               title=f"cylinder {CYLINDER_D:g} D x {AXIS_DEG:.0f}, focus at {cfg.eye.focus_mm:.0f} mm")
     right.legend(fontsize=7)
@@ -71,6 +92,9 @@ def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict
     return {"name": NAME, "config": cfg.name, "quick": quick, "target": TARGET, "bias": BIAS,
             "cylinder_d": CYLINDER_D, "axis_deg": AXIS_DEG, "distances_mm": distances.tolist(),
             "psnr_db_single": single.tolist(), "psnr_db_stacked": stacked.tolist(),
+            "rendered": {**rendered, "rays_per_cell": RAYS_PER_CELL,
+                         "note": "Mitsuba renders (hole sampling) through the same Zernike eye at each viewing "
+                                 "distance: the solve for that distance (the diagonal) and the stacked solve"},
             "ours": {"diagonal_min_db": float(diagonal.min()), "off_diagonal_min_db": float(single.min()),
                      "stacked_min_db": float(stacked.min()),
                      "centre_solve_min_db": float(single[len(distances) // 2].min())},

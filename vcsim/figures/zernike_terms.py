@@ -36,7 +36,7 @@ MIXTURES = 2                   # random higher-order mixtures (seeds 0, 1)
 HIGHER_ORDERS = range(6, 28)   # j of radial orders 3-6
 TARGET = "camera"
 RAYS_PER_CELL = 1024
-QUICK_PINHOLES = (40, 32)
+QUICK_PINHOLES = (64, 48)
 
 
 def cases(rms_um: float = RMS_UM, mixtures: int = MIXTURES) -> list[tuple[str, int | None, list[float]]]:

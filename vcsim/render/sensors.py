@@ -118,6 +118,8 @@ def real_iris_radius(eye) -> float:
     """
     from vcsim.eyes.surfaces import OpticalSystem
     system = eye.system
+    if system.stop_index == 0:                 # the stop in front (a camera): it is the entrance pupil
+        return float(eye.pupil_radius_mm)
     upto = OpticalSystem(list(system.surfaces[:system.stop_index + 1]), system.object_material)
     r, ze, d = eye.pupil_radius_mm, eye.entrance_pupil_z, eye.distance_mm
     tr = upto.trace(np.zeros(1), np.zeros(1), np.full(1, ze - d), np.full(1, r), np.zeros(1), np.full(1, d),

@@ -323,7 +323,7 @@ def prefilter(target: np.ndarray, diameter_px: float, method: str = "wiener", *,
     if method == "richardson-lucy" and iterations > 200:
         flags.append(f"richardson-lucy: {iterations} iterations amplify ringing (pattern range "
                      f"{hi - lo:.3g})")
-    if diameter_px < 1.0 - 1e-6:
+    if kernel is None and diameter_px < 1.0 - 1e-6:
         flags.append(f"blur {diameter_px:.2f} px is below one pixel: little to correct")
     seen = perceived(pattern, diameter_px, kernel)
     return SingleLayerResult(pattern, seen, target, method, float(diameter_px), not negative_light,
