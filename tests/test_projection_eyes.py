@@ -10,72 +10,12 @@ import math
 
 import numpy as np
 import pytest
-from conftest import small_config
-from scipy.stats import qmc
+from conftest import monte_carlo_perceived, small_config
 
 from vcsim.config import eye_model
 from vcsim.eyes import ZernikeEye
 from vcsim.eyes import zernike as zk
 from vcsim.projection import LightFieldProjection, Quadrature, interior_cells, reduced_eye
-
-
-def monte_carlo_perceived(cfg, pattern, landing=None, samples_per_hole: int = 2**15, seed: int = 0,
-                          isoplanatic: bool = True):
-    """Forward-traced randomised-QMC estimate of the perceived image for any eye model.
-
-    A copy of ``conftest.monte_carlo_perceived`` (pupil points uniform on the disk, hole points
-    uniform on the hole, exact 3-D Snell refraction in the spacer, 0 outside the panel or the
-    emitting square), except where the ray is seen: ``P = E + landing(A - E, X - E)`` with ``landing``
-    an :meth:`vcsim.eyes.Eye.landing` (None: the thin-lens contract). ``isoplanatic``: the model's
-    landing is ``X + landing(A - E, 0)`` (thin lens, Zernike eye), evaluated once for all pinholes.
-    """
-    p, k = cfg.panel.pitch_mm, cfg.mask.pixels_per_pinhole
-    kp, s, a = k * p, cfg.mask.pinhole_size_mm, cfg.eye.pupil_mm
-    h, w = cfg.lightfield_height, cfg.lightfield_width
-    W, H = cfg.width_mm, cfg.height_mm
-    d_o, d_f = cfg.eye.distance_mm, cfg.eye.focus_mm
-    g, n = cfg.spacer.gap_mm, cfg.spacer.index
-    eye = np.array([cfg.eye.offset_x_mm, cfg.eye.offset_y_mm])
-    u = qmc.Sobol(4, scramble=True, seed=seed).random(samples_per_hole)
-    rho, phi = a / 2 * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
-    rel = np.stack([rho * np.cos(phi), rho * np.sin(phi)], axis=1)      # A - E
-    pupil = eye + rel
-    if cfg.mask.pinhole_shape == "square":
-        xi = (u[:, 2:] - 0.5) * s
-    else:
-        r, t = s / 2 * np.sqrt(u[:, 2]), 2 * np.pi * u[:, 3]
-        xi = np.stack([r * np.cos(t), r * np.sin(t)], axis=1)
-    if landing is None:
-        offset = -rel * (1 - d_o / d_f)
-    elif isoplanatic:
-        offset = landing(rel, np.zeros_like(rel))
-    half_emit = 0.5 * np.sqrt(cfg.panel.fill_factor)
-    flat_pattern = pattern.reshape(k * h * k * w)
-    out = np.zeros(h * w)
-    for j in range(h):
-        for i in range(w):  # one pinhole at a time keeps memory small; rays are vectorised
-            centre = np.array([(i + 0.5) * kp - W / 2, H / 2 - (j + 0.5) * kp])
-            x = centre + xi
-            d = x - pupil                                   # lateral direction of travel
-            tan_theta = np.linalg.norm(d, axis=1) / d_o
-            sin_in = tan_theta / np.sqrt(1 + tan_theta**2) / n
-            tan_out = sin_in / np.sqrt(1 - sin_in**2)
-            unit = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
-            land = x + unit * (g * tan_out)[:, None]
-            seen = x + offset if landing is None or isoplanatic else eye + landing(rel, x - eye)
-            fx, fy = (land[:, 0] + W / 2) / p, (H / 2 - land[:, 1]) / p
-            px, py = np.floor(fx).astype(int), np.floor(fy).astype(int)
-            with np.errstate(invalid="ignore"):             # a traced eye's failed rays are NaN: unseen
-                cx = np.floor((seen[:, 0] + W / 2) / kp)
-                cy = np.floor((H / 2 - seen[:, 1]) / kp)
-            ok = np.isfinite(cx) & np.isfinite(cy)
-            cx, cy = np.where(ok, cx, -1).astype(int), np.where(ok, cy, -1).astype(int)
-            ok &= ((px >= 0) & (px < k * w) & (py >= 0) & (py < k * h) & (cx >= 0) & (cx < w)
-                   & (cy >= 0) & (cy < h) & (np.abs(fx - px - 0.5) <= half_emit)
-                   & (np.abs(fy - py - 0.5) <= half_emit))
-            value = flat_pattern[py[ok] * k * w + px[ok]]
-            out += np.bincount(cy[ok] * w + cx[ok], weights=value, minlength=h * w) / samples_per_hole
-    return out.reshape(h, w) / cfg.panel.fill_factor
 
 
 def zernike_config(pinholes: int, coefficients: dict[int, float], *overrides: str):
@@ -215,7 +155,7 @@ def test_matches_brute_force_monte_carlo(name):
     landing = schematic_reduced_landing(cfg) if cfg.eye.model == "schematic" else eye_model(cfg.eye).landing
     P = LightFieldProjection(cfg, dtype=np.float64)
     pattern = rng_pattern(P)
-    reference = monte_carlo_perceived(cfg, pattern, landing)
+    reference = monte_carlo_perceived(cfg, pattern, samples_per_hole=2**15, landing=landing)
     inside = P.interior()
     assert inside.sum() >= 36
     assert interior_rms(P.apply(pattern), reference, inside) < 0.01

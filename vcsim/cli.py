@@ -537,33 +537,32 @@ def cmd_bench_operator(args) -> None:
     print(json_text(rows) if args.json else bench.format_operator_table(rows))
 
 
-def cmd_bench_render(args) -> None:
-    from vcsim import bench
-    out = claim_into_folder(args.out, bench.RENDER_OUTPUTS, args.force, protected=[REFS])
-    result = bench.bench_render(args.config, args.set, quick=args.quick, seed=args.seed, passes=args.passes,
-                                film_px_per_cell=args.film_px_per_cell, film_probe_spp=args.film_probe_spp,
-                                variant=args.variant, progress=not args.json)
+def _bench_into_folder(args, outputs, run, write, table) -> None:
+    """A bench that writes ``outputs`` (chart, CSV, JSON) into ``--out`` and prints a table."""
+    out = claim_into_folder(args.out, outputs, args.force, protected=[REFS])
+    result = run()
     with staged_files(out) as staging:
-        bench.write_bench_render(staging, result)
+        write(staging, result)
     if args.json:
         print(json_text(result))
     else:
-        print(bench.format_render_table(result))
-        print(f"wrote {', '.join(str(out / name) for name in bench.RENDER_OUTPUTS)}")
+        print(table(result))
+        print(f"wrote {', '.join(str(out / name) for name in outputs)}")
+
+
+def cmd_bench_render(args) -> None:
+    from vcsim import bench
+    _bench_into_folder(args, bench.RENDER_OUTPUTS, lambda: bench.bench_render(
+        args.config, args.set, quick=args.quick, seed=args.seed, passes=args.passes,
+        film_px_per_cell=args.film_px_per_cell, film_probe_spp=args.film_probe_spp, variant=args.variant,
+        progress=not args.json), bench.write_bench_render, bench.format_render_table)
 
 
 def cmd_bench_eye(args) -> None:
     from vcsim import bench
-    out = claim_into_folder(args.out, bench.EYE_OUTPUTS, args.force, protected=[REFS])
-    result = bench.bench_eye(args.config, args.set, repeats=args.repeats, seed=args.seed, variant=args.variant,
-                             progress=not args.json)
-    with staged_files(out) as staging:
-        bench.write_bench_eye(staging, result)
-    if args.json:
-        print(json_text(result))
-    else:
-        print(bench.format_eye_table(result))
-        print(f"wrote {', '.join(str(out / name) for name in bench.EYE_OUTPUTS)}")
+    _bench_into_folder(args, bench.EYE_OUTPUTS, lambda: bench.bench_eye(
+        args.config, args.set, repeats=args.repeats, seed=args.seed, variant=args.variant,
+        progress=not args.json), bench.write_bench_eye, bench.format_eye_table)
 
 
 def _parse_bench(sub) -> None:

@@ -6,9 +6,10 @@ The eye is a Zernike eye (thin lens focused at the display's distance d plus a c
 the PSF stretches into ellipses along one axis, then the other (Fig. 8.7). A pattern solved at one
 distance s is judged at every viewing distance v (the matrix of Fig. 8.8); the stacked pattern is
 solved once for all the distances (:mod:`vcsim.solvers.stacked`, as the thesis' extended depth of
-field) and judged at the same v. PSNR against the scaled target (bias 0.2) over the judged cells. Each viewing distance is also
-rendered with Mitsuba through the same eye (hole sampling), for the pattern solved there and for
-the stacked one (in the JSON and on the chart; the CSV holds the analytic matrix).
+field) and judged at the same v. PSNR against the scaled target (bias 0.2) over the judged cells.
+Each viewing distance is also rendered with Mitsuba through the same eye (hole sampling), for the
+pattern solved there and for the stacked one (in the JSON and on the chart; the CSV holds the
+analytic matrix).
 """
 
 from __future__ import annotations
