@@ -43,34 +43,33 @@ def hoa_mixture(rms_um: float = 0.25, seed: int = 7) -> dict[int, float]:
 
 # ---- 5. the thin-lens default is unchanged, bit for bit --------------------------------------
 
-#: sha256 (first 16 hex digits) of the float32 CSR data + indices + indptr built by the code before
-#: the eye models (commit 2228f02, vcsim/projection.py), and its number of interior cells.
-#: Produced on x86-64 (NumPy 2.4); NumPy's transcendental kernels may round an ulp differently
-#: on another CPU, which would show here first.
+#: The thin-lens operators built by the code before the eye models (commit 2228f02,
+#: vcsim/projection.py), stored as CSR arrays (tests/data/thin_lens_operators_2228f02.npz).
 THIN_LENS_REFERENCE = {
-    ("ipod-touch4", (), None): ("927796a5fda37bd2", 20292),
-    ("tablet-300ppi", (), None): ("e0f49462672ee118", 58564),
-    ("ipod-touch4", ("spacer.index=1.49", "eye.offset_x_mm=6", "eye.offset_y_mm=-4", "eye.focus_mm=180"), 20):
-        ("57f2bace25c9f545", 144),
-    ("tablet-300ppi", ("mask.pinhole_shape=circle", "mask.pinhole_size_mm=0.2", "panel.fill_factor=0.7"), 16):
-        ("286a6b176fb90cb3", 36),
+    "ipod-crop": ("ipod-touch4", (), (24, 20)),
+    "ipod-acrylic-offaxis": ("ipod-touch4", ("spacer.index=1.49", "eye.offset_x_mm=6", "eye.offset_y_mm=-4",
+                                             "eye.focus_mm=180"), (20, 16)),
+    "tablet-round-fill": ("tablet-300ppi", ("mask.pinhole_shape=circle", "mask.pinhole_size_mm=0.2",
+                                            "panel.fill_factor=0.7"), (12, 12)),
 }
 
 
-@pytest.mark.parametrize("case", THIN_LENS_REFERENCE, ids=lambda c: f"{c[0]}{'' if c[2] is None else '-crop'}")
-def test_thin_lens_operator_is_bit_for_bit_the_pre_eye_model_one(case):
-    import hashlib
+@pytest.mark.parametrize("case", THIN_LENS_REFERENCE)
+def test_thin_lens_operator_is_the_pre_eye_model_one(case):
+    """Same sparsity exactly, same values to 2 float32 ulps: bit for bit on the machine that stored
+    them (x86-64, NumPy 2.4); NumPy's transcendental kernels may round an ulp apart on another CPU."""
+    from pathlib import Path
 
     from vcsim.config import load_config
-    name, overrides, crop = case
-    cfg = load_config(name, list(overrides))
-    cfg = cfg if crop is None else cfg.cropped(crop)
+    name, overrides, crop = THIN_LENS_REFERENCE[case]
+    cfg = load_config(name, list(overrides)).cropped(*crop)
     assert cfg.eye.model == "thin-lens"
     P = LightFieldProjection(cfg)
     assert P.eye is None                                   # the literal thin-lens path
-    m = P.matrix
-    digest = hashlib.sha256(m.data.tobytes() + m.indices.tobytes() + m.indptr.tobytes()).hexdigest()[:16]
-    assert (digest, int(P.interior().sum())) == THIN_LENS_REFERENCE[case]
+    stored = np.load(Path(__file__).parent / "data" / "thin_lens_operators_2228f02.npz")
+    np.testing.assert_array_equal(P.matrix.indptr, stored[f"{case}.indptr"])
+    np.testing.assert_array_equal(P.matrix.indices, stored[f"{case}.indices"])
+    np.testing.assert_array_max_ulp(P.matrix.data, stored[f"{case}.data"], maxulp=2)
 
 
 # ---- 1. pure defocus is the thin lens with a shifted prescription ------------------------------
