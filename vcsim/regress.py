@@ -168,6 +168,27 @@ def run_regression(refs: Path = DEFAULT_REFS, out: Path | None = None, seed: int
     Diagnostics per failing case, under ``out/NAME/``: ``image.exr`` (the new render),
     ``reference.exr``, ``error.exr`` (image - reference) and ``p_value.exr``. With ``junit``, a
     JUnit XML file there too, one test case per regression case (:func:`vcsim.junit.regression_cases`).
+
+    Parameters
+    ----------
+    refs : Path
+        The committed references (``validation/refs``).
+    out : Path, optional
+        A claimed output folder (:func:`vcsim.outputs.claim_into_folder`); nothing there is deleted.
+    seed : int
+        Seed of the test renders (the references use 10000 ...).
+    names : list of str, optional
+        Cases (default all, :data:`CASES`).
+    variant : str, optional
+        Mitsuba variant.
+    junit : Path, optional
+        Also write JUnit XML here.
+
+    Returns
+    -------
+    dict
+        Per case: ``passed``, ``failing_fraction``, ``global_z``, ``cells``, ``z_threshold``,
+        ``seconds`` (and ``diagnostics`` when it failed).
     """
     results = {}
     for name in case_names(names):

@@ -154,7 +154,30 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
     over ``passes`` independent passes. Every case also gets its photograph (``*_photo``: the film estimator's film,
     or with hole sampling the display area's photograph binned from the same rays), its per-cell
     z map (``*_z``, NaN outside the judged cells) and FLIP error map against the reference
-    (``*_flip``). Returns ``{"images", "metrics", "judged"}`` (``judged``: the interior cells).
+    (``*_flip``).
+
+    Parameters
+    ----------
+    cfg : DisplayConfig
+        The rendered hardware and eye.
+    target : (h, w[, 3]) array
+        Light-field-resolution target, linear radiance in [0, 1].
+    model : DisplayConfig, optional
+        What the analytic side believes (same panel and light-field grid).
+    estimator, samples, passes, seed, variant, film_px_per_cell : the render (hole sampling or film).
+    bias : float
+        Bias b of Eq. 7.4 for the solve.
+
+    Returns
+    -------
+    dict
+        ``{"images", "metrics", "judged"}`` (``judged``: the interior cells); ``metrics`` per case:
+        rendered / predicted reports, agreement and noise floor, the per-cell Z-test
+        (:func:`vcsim.metrics.cell_z_test`), histogram, convergence, centre/edge agreement.
+
+    References
+    ----------
+    Huang, thesis Eq. 7.4 (the solve), ch. 7 (the prototype the renders model).
     """
     started = time.perf_counter()
     if estimator not in ESTIMATORS:

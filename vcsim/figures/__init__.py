@@ -41,7 +41,23 @@ def figure_names(name: str) -> list[str]:
 
 def make_figure(name: str, out: Path, *, config: str | None = None, overrides=(), scheduler: str | None = None,
                 quick: bool = False) -> dict:
-    """Make one figure under ``out``; returns its summary (also written as ``out/NAME.json``)."""
+    """Make one figure under ``out``; returns its summary (also written as ``out/NAME.json``).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`FIGURES`.
+    out : Path
+        A folder that exists (the CLI stages it: :func:`vcsim.outputs.staged_files`).
+    config, overrides : the configuration (default: the figure's preset).
+    scheduler : Dask scheduler address, ``"inline"``, or None (a local cluster).
+    quick : fewer, smaller solves.
+
+    Returns
+    -------
+    dict
+        The figure's summary: our numbers beside the seed's claim, and regime flags.
+    """
     module = importlib.import_module(FIGURES[name])
     summary = module.make(Path(out), config=config, overrides=list(overrides), scheduler=scheduler, quick=quick)
     (Path(out) / f"{name}.json").write_text(json_text(summary) + "\n")

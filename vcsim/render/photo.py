@@ -69,6 +69,21 @@ def render_photograph(cfg: DisplayConfig, pattern: np.ndarray, *, spp: int = 64,
 
     ``spp`` is the total samples per film pixel, split over ``passes`` (at least 2, for the
     variance estimate). Deterministic for a given seed and variant.
+
+    Parameters
+    ----------
+    cfg : DisplayConfig
+    pattern : (k h, k w[, 3]) array, linear radiance in [0, 1].
+    spp, passes, seed : samples per film pixel in all, independent passes, render seed.
+    conventional : a conventional display (no mask, no spacer).
+    film_px_per_cell : film pixels per light-field cell on the display plane.
+    variant : Mitsuba variant (default :func:`vcsim.render.default_variant`).
+
+    Returns
+    -------
+    Photograph
+        The film (mean over passes), the perceived cells (exposure-normalised), their variance and
+        each pass's estimate.
     """
     check_pattern(cfg, pattern, passes)
     if spp < passes:
