@@ -19,15 +19,37 @@ def kinds(flags):
     return {flag.split(":")[0] for flag in flags}
 
 
-def test_the_presets_are_well_posed_and_acrylic_is_marginal():
-    assert regime_flags(load_config("ipod-touch4")) == []
-    assert regime_flags(load_config("tablet-300ppi")) == []
+DIFFRACTION = "diffraction blurs views"
+SMALL_HOLE = ("mask.pinhole_size_mm=0.2",)   # diffraction 0.19 of a view: no diffraction flag
+
+
+def test_the_presets_are_well_posed_but_their_75um_holes_diffract_and_acrylic_is_marginal():
+    assert kinds(regime_flags(load_config("ipod-touch4"))) == {DIFFRACTION}
+    assert kinds(regime_flags(load_config("tablet-300ppi"))) == {DIFFRACTION}
+    assert regime_flags(load_config("ipod-touch4", list(SMALL_HOLE))) == []
     acrylic = load_config("ipod-touch4", ["spacer.index=1.49"])          # 1.115 views (thesis Fig. 7.2)
-    assert kinds(regime_flags(acrylic)) == {"marginal conditioning"}
+    assert kinds(regime_flags(acrylic)) == {"marginal conditioning"}     # refraction widens the views: 0.34
+
+
+def test_diffraction_figures_are_the_closed_forms():
+    """At 550 nm: lambda/s = 7.3 mrad, p/g = 14.4 mrad (air); Fresnel number (s/2)^2 / (lambda g / n)
+    0.47 in air, 0.70 in acrylic (the issue's figures)."""
+    from vcsim.optics import diffraction_report
+    air = diffraction_report(load_config("ipod-touch4", ["eye.wavelength_nm=550"]))
+    acrylic = diffraction_report(load_config("ipod-touch4", ["eye.wavelength_nm=550", "spacer.index=1.49"]))
+    assert air["diffraction_angle_mrad"] == pytest.approx(550e-6 / 0.075 * 1e3)
+    assert air["view_angle_mrad"] == pytest.approx(0.078 / 5.4 * 1e3)
+    assert air["fresnel_number"] == pytest.approx(0.4735, abs=1e-4)
+    assert acrylic["fresnel_number"] == pytest.approx(0.7055, abs=1e-4)
+    assert acrylic["diffraction_to_view_ratio"] == pytest.approx(air["diffraction_to_view_ratio"] / 1.49)
+    dense = diffraction_report(load_config("ipod-touch4", ["panel.pitch_mm=0.05644", "mask.pinhole_size_mm=0.05",
+                                                           "eye.wavelength_nm=550"]))   # ~450 PPI, 50 um holes
+    assert dense["diffraction_angle_mrad"] == pytest.approx(11.0, abs=0.05)
+    assert dense["diffraction_to_view_ratio"] > air["diffraction_to_view_ratio"]
 
 
 def test_fewer_than_one_view_is_ill_conditioned_and_the_pupil_is_below_the_view_spacing():
-    cfg = load_config("ipod-touch4", ["eye.pupil_mm=2.5"])
+    cfg = load_config("ipod-touch4", ["eye.pupil_mm=2.5", *SMALL_HOLE])
     flags = regime_flags(cfg)
     assert f"ill-conditioned: {views_in_pupil(cfg):.2f} views in pupil" in flags[0]
     assert "0.69 views" in flags[0]
@@ -35,11 +57,11 @@ def test_fewer_than_one_view_is_ill_conditioned_and_the_pupil_is_below_the_view_
 
 
 def test_huge_defocus_is_named_with_the_kernel_size():
-    cfg = small_config(20, "eye.focus_mm=60")  # focus 60 mm at 250 mm: c = 6 mm x 3.17 = 19 mm = 48.7 px
+    cfg = small_config(20, "eye.focus_mm=60", *SMALL_HOLE)  # focus 60 at 250 mm: c = 6 mm x 3.17 = 19 mm = 48.7 px
     flags = regime_flags(cfg)
     assert kinds(flags) == {"huge defocus"}
     assert "blur kernel 48.7 light-field px" in flags[0]
-    assert regime_flags(small_config(20, "eye.focus_mm=300")) == []
+    assert regime_flags(small_config(20, "eye.focus_mm=300", *SMALL_HOLE)) == []
 
 
 def test_misaligned_eye_is_named_as_a_fraction_of_the_viewing_zone_period():

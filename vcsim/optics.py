@@ -227,4 +227,24 @@ def geometry_report(cfg: DisplayConfig) -> dict[str, float | int]:
     for name, cpmm in band.items():
         report[f"bandwidth_{name}_cpmm"] = cpmm
         report[f"bandwidth_{name}_cpd"] = cycles_per_degree(cpmm, d_o)
+    report.update(diffraction_report(cfg))
     return report
+
+
+def diffraction_report(cfg: DisplayConfig) -> dict[str, float]:
+    """How much a pinhole's diffraction blurs the views (scalar, paraxial, at the eye's wavelength).
+
+    ``diffraction_angle_mrad`` = λ/s: the angular half-width to the first zero of a square hole's
+    Fraunhofer pattern, in air (the eye's side). ``view_angle_mrad`` = n p / g: the angle one panel
+    pixel spans seen through the hole, refracted into air (paraxial Snell). Their ratio, λ g / (n s
+    p), is the fraction of a view's width the diffraction spreads over (the same inside the
+    spacer). ``fresnel_number`` = (s/2)² / (λ g / n): the hole seen from the panel across the
+    spacer; ~1 is neither the Fraunhofer (<< 1) nor the geometric (>> 1) limit.
+    """
+    lam = cfg.eye.wavelength_nm * 1e-6
+    s, p = cfg.mask.pinhole_size_mm, cfg.panel.pitch_mm
+    g, n = cfg.spacer.gap_mm, cfg.spacer.index
+    diffraction, view = lam / s, n * p / g
+    return {"wavelength_nm": cfg.eye.wavelength_nm, "fresnel_number": (s / 2) ** 2 / (lam * g / n),
+            "diffraction_angle_mrad": 1e3 * diffraction, "view_angle_mrad": 1e3 * view,
+            "diffraction_to_view_ratio": diffraction / view}

@@ -20,6 +20,12 @@ Each flag is one line a person can act on. The thresholds, and where they come f
   neighbouring pinhole's views, the image shifted by one cell); flagged when the eye is more than
   ``MISALIGNED_VIEW_FRACTION = 0.5`` of a view spacing from every solved position (rays then land
   on a neighbouring pixel), with the offset as a fraction of Z.
+* ``DIFFRACTION_VIEW_FRACTION = 0.5``: *diffraction blurs views* when a pinhole's diffraction angle
+  λ/s exceeds half the angle a view spans, n p / g (:func:`vcsim.optics.diffraction_report`): the
+  views then blur into their neighbours by more than half their width, and the geometric model
+  (both halves of vcsim) over-states the angular selectivity the prefilter relies on. Geometric
+  agreement of render and model says nothing about such hardware. (The iPod prototype in air:
+  0.51; with its acrylic spacer: 0.34.)
 """
 
 from __future__ import annotations
@@ -28,12 +34,13 @@ import math
 from collections.abc import Sequence
 
 from vcsim.config import DisplayConfig
-from vcsim.optics import circle_of_confusion_mm, view_spacing_mm, viewing_zone_mm, views_in_pupil
+from vcsim.optics import circle_of_confusion_mm, diffraction_report, view_spacing_mm, viewing_zone_mm, views_in_pupil
 
 VIEWS_ILL = 1.1
 VIEWS_MARGINAL = 1.3
 KERNEL_HUGE_FRACTION = 0.25
 MISALIGNED_VIEW_FRACTION = 0.5
+DIFFRACTION_VIEW_FRACTION = 0.5
 
 
 def regime_flags(cfg: DisplayConfig) -> list[str]:
@@ -54,6 +61,12 @@ def regime_flags(cfg: DisplayConfig) -> list[str]:
     if kernel > KERNEL_HUGE_FRACTION * short:
         flags.append(f"huge defocus: blur kernel {kernel:.1f} light-field px exceeds a quarter of the "
                      f"display's {short} px short side")
+    d = diffraction_report(cfg)
+    if d["diffraction_to_view_ratio"] > DIFFRACTION_VIEW_FRACTION:
+        flags.append(f"diffraction blurs views: a {1e3 * cfg.mask.pinhole_size_mm:.0f} um hole spreads "
+                     f"{d['wavelength_nm']:.0f} nm light over {d['diffraction_angle_mrad']:.1f} mrad, "
+                     f"{d['diffraction_to_view_ratio']:.2f} of a view's {d['view_angle_mrad']:.1f} mrad (Fresnel "
+                     f"number {d['fresnel_number']:.2f}); the geometric model over-states the angular selectivity")
     return flags
 
 
