@@ -18,7 +18,7 @@ import numpy as np
 from vcsim.config import DisplayConfig, eye_model
 from vcsim.errors import VcsimError
 from vcsim.eyes import eye_fourier_psf, geometric_psf
-from vcsim.eyes.psf import airy_first_zero_rad
+from vcsim.eyes.psf import airy_first_zero_rad, blur_radius_mm
 from vcsim.imageio import write_exr, write_png
 from vcsim.outputs import json_text, staged_folder
 
@@ -51,16 +51,6 @@ def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None) -> dict:
     return out
 
 
-def _max_ray_slope(eye) -> float:
-    """The largest transverse ray error |P - X| / d_o over the pupil rim and centre (radians)."""
-    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
-    radius = eye.pupil_mm / 2
-    rim = np.stack([radius * np.cos(t), radius * np.sin(t)], axis=1)
-    pupil = np.concatenate([rim, 0.5 * rim, [[0.0, 0.0]]])
-    landed = eye.landing(pupil, np.zeros_like(pupil))
-    return float(np.nanmax(np.hypot(landed[:, 0], landed[:, 1]))) / eye.distance_mm
-
-
 def psf_images(cfg: DisplayConfig, wavelength_nm: float | None = None, n_rays: int = 400_000) -> dict:
     """The geometric and the Fourier PSF of the eye of ``cfg`` on one display-plane grid.
 
@@ -71,7 +61,7 @@ def psf_images(cfg: DisplayConfig, wavelength_nm: float | None = None, n_rays: i
     lam_mm = eye.wavelength_nm * 1e-6
     d, dist = eye.pupil_mm, eye.distance_mm
     step = lam_mm * dist / (SAMPLES_PER_LAMBDA_OVER_D * d)
-    blur_mm = 2 * _max_ray_slope(eye) * dist
+    blur_mm = 2 * blur_radius_mm(eye)
     airy_mm = airy_first_zero_rad(eye.wavelength_nm, d) * dist
     span = 1.4 * max(blur_mm, 8 * airy_mm)
     n_out = 2 * int(math.ceil(span / step / 2)) + 1

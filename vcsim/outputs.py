@@ -186,17 +186,18 @@ def _listing(folder: Path) -> list[str]:
     return [p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() and p.name != STAMP]
 
 
-def _normal_permissions(folder: Path) -> None:
+def _normal_permissions(path: Path, mode: int) -> None:
+    """``chmod`` to ``mode`` less the user's umask (what a plain ``open``/``mkdir`` would give)."""
     umask = os.umask(0)
     os.umask(umask)
-    folder.chmod(0o777 & ~umask)
+    path.chmod(mode & ~umask)
 
 
 @contextlib.contextmanager
 def _temporary_sibling(folder: Path) -> Iterator[Path]:
     staging = Path(tempfile.mkdtemp(prefix=".vcsim-", dir=folder.absolute().parent))
     try:
-        _normal_permissions(staging)
+        _normal_permissions(staging, 0o777)
         yield staging
     finally:
         shutil.rmtree(staging, ignore_errors=True)
@@ -251,9 +252,7 @@ def atomic_file(path) -> Iterator[Path]:
     temporary = Path(name)
     try:
         yield temporary
-        umask = os.umask(0)
-        os.umask(umask)
-        temporary.chmod(0o666 & ~umask)
+        _normal_permissions(temporary, 0o666)
         os.replace(temporary, path)
     finally:
         temporary.unlink(missing_ok=True)

@@ -286,6 +286,19 @@ def eye_fourier_psf(eye: Eye, *, n_terms: int = 28, **kwargs) -> PSF:
     return fourier_psf(eye.zernike_um(n_terms), eye.pupil_mm, eye.wavelength_nm, eye.distance_mm, **kwargs)
 
 
+def blur_radius_mm(eye: Eye, samples: int = 128) -> float:
+    """The largest |P - X| of the rays from the display point on the axis (mm on the display).
+
+    Over ``samples`` points of the pupil's rim, as many at half its radius, and its centre (rays
+    the model cannot trace are left out): the half-width a PSF grid or kernel must span.
+    """
+    t = np.linspace(0, 2 * np.pi, int(samples), endpoint=False)
+    rim = eye.pupil_radius_mm * np.stack([np.cos(t), np.sin(t)], axis=1)
+    pupil = np.concatenate([rim, 0.5 * rim, [[0.0, 0.0]]])
+    landed = eye.landing(pupil, np.zeros_like(pupil))
+    return float(np.nanmax(np.hypot(landed[:, 0], landed[:, 1])))
+
+
 def _disk_samples(n: int, radius: float) -> np.ndarray:
     """``n`` points uniformly covering a disk (Vogel / sunflower spiral: equal areas)."""
     i = np.arange(n) + 0.5

@@ -19,6 +19,7 @@ import numpy as np
 from vcsim import metrics
 from vcsim.config import eye_model, load_config
 from vcsim.eyes import geometric_psf
+from vcsim.eyes.psf import blur_radius_mm
 from vcsim.figures.common import plt, write_figure
 from vcsim.imageio import linear_to_srgb
 from vcsim.projection import LightFieldProjection, judged_cells
@@ -57,16 +58,10 @@ def cases(rms_um: float = RMS_UM, mixtures: int = MIXTURES) -> list[tuple[str, i
 def eye_kernel(cfg) -> np.ndarray:
     """The eye's geometric PSF on the light-field cell grid (odd, sums to 1): the single-layer blur."""
     eye = eye_model(cfg.eye)
-    reach = np.max(np.abs(eye.landing(*_pupil_rim(eye))))
+    reach = blur_radius_mm(eye)
     n = 2 * int(np.ceil(reach / cfg.pinhole_pitch_mm)) + 3
     kernel = geometric_psf(eye, step_mm=cfg.pinhole_pitch_mm, n_out=n, n_rays=200_000).intensity
     return kernel / kernel.sum()
-
-
-def _pupil_rim(eye):
-    t = np.linspace(0, 2 * np.pi, 128, endpoint=False)
-    rim = eye.pupil_radius_mm * np.stack([np.cos(t), np.sin(t)], axis=1)
-    return rim, np.zeros_like(rim)
 
 
 def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict:

@@ -126,8 +126,8 @@ def _render_channels(cfg, pattern, *, seed: int, **options):
 
     from vcsim.config import channel_configs
     from vcsim.render.photo import Photograph
-    pattern = np.asarray(pattern)
-    rgb = np.repeat(pattern[..., None], 3, axis=2) if pattern.ndim == 2 else pattern
+    from vcsim.solvers.chromatic import as_rgb
+    rgb = as_rgb(pattern)
     photos = [render_perceived(channel, np.ascontiguousarray(rgb[..., c]), seed=seed * 3 + c, **options)
               for c, channel in enumerate(channel_configs(cfg))]
 

@@ -20,6 +20,16 @@ from vcsim.errors import VcsimError
 from vcsim.projection import LightFieldProjection
 
 
+def as_rgb(image) -> np.ndarray:
+    """An (h, w, 3) image: a grey one shown alike in R, G and B; anything else refused in one line."""
+    image = np.asarray(image)
+    if image.ndim == 2:
+        image = np.repeat(image[..., None], 3, axis=2)
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise VcsimError(f"a chromatic eye sees colour: expected an RGB image, got shape {image.shape}")
+    return image
+
+
 class ChannelProjection:
     """Three :class:`~vcsim.projection.LightFieldProjection`, channel ``c`` seen by eye ``c``.
 
@@ -35,22 +45,14 @@ class ChannelProjection:
         self.pattern_shape = self.projections[0].pattern_shape
         self.perceived_shape = self.projections[0].perceived_shape
 
-    def _rgb(self, image: np.ndarray) -> np.ndarray:
-        image = np.asarray(image)
-        if image.ndim == 2:
-            image = np.repeat(image[..., None], 3, axis=2)
-        if image.ndim != 3 or image.shape[2] != 3:
-            raise VcsimError(f"a chromatic eye sees colour: expected an RGB image, got shape {image.shape}")
-        return image
-
     def apply(self, pattern: np.ndarray) -> np.ndarray:
         """The perceived RGB image: channel c of the pattern through eye c."""
-        rgb = self._rgb(pattern)
+        rgb = as_rgb(pattern)
         return np.stack([P.apply(rgb[..., c]) for c, P in enumerate(self.projections)], axis=2)
 
     def adjoint(self, perceived: np.ndarray) -> np.ndarray:
         """P^T y per channel."""
-        rgb = self._rgb(perceived)
+        rgb = as_rgb(perceived)
         return np.stack([P.adjoint(rgb[..., c]) for c, P in enumerate(self.projections)], axis=2)
 
     def interior(self) -> np.ndarray:
@@ -66,7 +68,7 @@ def solve_channels(P: ChannelProjection, target: np.ndarray, solve_one, **option
     """
     from vcsim.solvers.lightfield import SolveResult
     start = time.perf_counter()
-    rgb = P._rgb(np.asarray(target, dtype=np.float64))
+    rgb = as_rgb(np.asarray(target, dtype=np.float64))
     results = [solve_one(P_c, rgb[..., c], **options) for c, P_c in enumerate(P.projections)]
     stack = {name: np.stack([getattr(r, name) for r in results], axis=2) for name in ("pattern", "perceived", "goal")}
     objective = float(np.mean((stack["perceived"] - stack["goal"]) ** 2))
@@ -76,8 +78,7 @@ def solve_channels(P: ChannelProjection, target: np.ndarray, solve_one, **option
 
 def colour_target(cfg: DisplayConfig, target: np.ndarray) -> np.ndarray:
     """A chromatic eye judges colour: a grey target becomes the same image in R, G and B."""
-    target = np.asarray(target)
-    return np.repeat(target[..., None], 3, axis=2) if cfg.eye.chromatic and target.ndim == 2 else target
+    return as_rgb(target) if cfg.eye.chromatic else np.asarray(target)
 
 
 def projection_for(cfg: DisplayConfig):
