@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from vcsim import __version__
-from vcsim.config import PRESETS, DisplayConfig, load_config
+from vcsim.config import PRESETS, VISIBLE_NM, DisplayConfig, load_config
 from vcsim.errors import VcsimError, one_line
 from vcsim.outputs import claim_files, claim_folder, claim_into_folder, json_text, staged_files, terminate_on_sigterm
 
@@ -159,8 +159,9 @@ def _parse_info(sub) -> None:
 def _wavelength(text: str) -> float:
     """A visible wavelength in nm (the eye models' range)."""
     value = _number(text)
-    if not 380 <= value <= 780:
-        raise argparse.ArgumentTypeError(f"a wavelength must be in 380-780 nm (visible), got {value:g}")
+    lo, hi = VISIBLE_NM
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"a wavelength must be in {lo:g}-{hi:g} nm (visible), got {value:g}")
     return value
 
 
