@@ -255,6 +255,12 @@ def cmd_solve(args) -> None:
     for name, row in ((label, report), ("uncorrected", report["uncorrected"])):
         print(f"{name[:14]:<14}{row['objective']:>12.4e}{row['psnr_db']:>10.2f}{row['contrast']:>10.3f}"
               f"{row['ssim']:>8.3f}{row['iterations']:>7d}{row['seconds']:>8.2f}")
+    if "diffraction" in report:
+        d = report["diffraction"]
+        print(f"diffraction: a geometric prefilter, {d['psnr_db_geometric_self']:.2f} dB by its own model, shows "
+              f"{d['psnr_db_geometric_judged_wave']:.2f} dB through the diffracting holes; this wave-aware one "
+              f"{d['psnr_db_wave_aware']:.2f} dB ({d['won_back_db']:+.2f} dB of the {d['lost_db']:.2f} dB lost "
+              "won back)")
     _print_flags(report)
     extra = f" (sum of the layers) and {', '.join(layer_paths)}" if layer_paths else ""
     print(f"wrote {args.out}{extra}")

@@ -6,6 +6,7 @@ All lengths are millimetres. A configuration is a TOML file (or a built-in prese
     [mask]   pixels_per_pinhole, pinhole_size_mm, pinhole_shape ("square" | "circle")
     [spacer] gap_mm, index
     [eye]    pupil_mm, distance_mm, focus_mm | prescription_d, offset_x_mm, offset_y_mm
+    [optics] diffraction ("none" | "wave"; optional, default "none")
 
 The eye's focus is stored once, as ``focus_mm``; ``prescription_d`` (dioptres of defocus,
 1000/distance_mm - 1000/focus_mm, positive when the eye focuses behind the display) is derived
@@ -31,6 +32,8 @@ PRESETS = ("ipod-touch4", "tablet-300ppi", "ipod-touch4-camera")
 PINHOLE_SHAPES = ("square", "circle")
 SUBPIXEL_LAYOUTS = ("none", "rgb-stripes")
 EYE_MODELS = ("thin-lens", "zernike", "schematic")
+DIFFRACTION_MODELS = ("none", "wave")
+MAX_DIFFRACTION_ANGLE = 0.25   # lambda / s: beyond it (14 deg) a hole's spread is no longer paraxial
 FOCUS_KEYS = {"focus_mm", "prescription_d", "accommodation_d"}   # one of them says where the eye focuses
 MAX_ZERNIKE_TERMS = 66     # j = 0 ... 65, radial orders up to 10
 VISIBLE_NM = (380.0, 780.0)
@@ -117,6 +120,14 @@ class Eye:
 
 
 @dataclass(frozen=True)
+class Optics:
+    """How light crosses the mask: ``diffraction`` = ``none`` (geometric optics, the default) or
+    ``wave`` (each pinhole diffracts at the eye's wavelength, :mod:`vcsim.diffraction`)."""
+
+    diffraction: str = "none"
+
+
+@dataclass(frozen=True)
 class DisplayConfig:
     """A vision-correcting display and the eye that looks at it."""
 
@@ -124,6 +135,7 @@ class DisplayConfig:
     mask: Mask
     spacer: Spacer
     eye: Eye
+    optics: Optics = Optics()
     name: str = field(default="", compare=False)
 
     # ---- derived geometry -------------------------------------------------------------
@@ -153,7 +165,7 @@ class DisplayConfig:
         if section == "eye" and FOCUS_KEYS & set(values):
             for key in FOCUS_KEYS - set(values):
                 data["eye"].pop(key, None)
-        data[section].update(values)
+        data.setdefault(section, {}).update(values)
         return from_dict(data, self.name)
 
     def cropped(self, width_pinholes: int, height_pinholes: int | None = None) -> DisplayConfig:
@@ -171,9 +183,12 @@ class DisplayConfig:
     def to_dict(self) -> dict:
         """The TOML-shaped dict (lists for tuples; unset optional values left out).
 
-        A schematic eye keeps its accommodation, not the focus derived from it (one truth).
+        A schematic eye keeps its accommodation, not the focus derived from it (one truth). The
+        optional ``[optics]`` section is left out while it holds only its defaults.
         """
         data = {s: dataclasses.asdict(getattr(self, s)) for s in _SECTIONS}
+        if self.optics == Optics():
+            data.pop("optics")
         eye = data["eye"]
         if eye["model"] == "schematic" and eye["accommodation_d"] is not None:
             eye.pop("focus_mm")
@@ -195,9 +210,10 @@ class DisplayConfig:
         return tomli_w.dumps({**head, **data})
 
 
-_SECTIONS = {"panel": Panel, "mask": Mask, "spacer": Spacer, "eye": Eye}
+_SECTIONS = {"panel": Panel, "mask": Mask, "spacer": Spacer, "eye": Eye, "optics": Optics}
+_OPTIONAL_SECTIONS = {"optics"}
 _INT_FIELDS = {"width_px", "height_px", "pixels_per_pinhole"}
-_STR_FIELDS = {"pinhole_shape", "subpixels", "model"}
+_STR_FIELDS = {"pinhole_shape", "subpixels", "model", "diffraction"}
 _BOOL_FIELDS = {"chromatic"}
 _LIST_FIELDS = {"zernike_um": MAX_ZERNIKE_TERMS, "primaries_nm": 3}
 _MODEL_KEYS = {"zernike": ("zernike_um", "cylinder_d", "axis_deg"),     # keys only these models take
@@ -287,7 +303,7 @@ def from_dict(data: dict, name: str = "") -> DisplayConfig:
         raise VcsimError(f"unknown config section {sorted(unknown)[0]!r} (known: {', '.join(_SECTIONS)})")
     parts = {}
     for section, cls in _SECTIONS.items():
-        raw = data.get(section)
+        raw = data.get(section, {} if section in _OPTIONAL_SECTIONS else None)
         if not isinstance(raw, dict):
             raise VcsimError(f"config is missing the [{section}] section")
         bad = set(raw) - _allowed_keys(section)
@@ -456,6 +472,18 @@ def validate(cfg: DisplayConfig) -> None:
         _require(not e.surface, f"eye.surface applies to the schematic model, not {e.model!r}")
     _require(s.index <= MAX_INDEX, f"spacer.index = {s.index} is not a transparent solid's: visible-light "
              f"refractive indices stay below {MAX_INDEX:g}")
+    o = cfg.optics
+    _require(o.diffraction in DIFFRACTION_MODELS,
+             f"optics.diffraction must be one of {', '.join(DIFFRACTION_MODELS)} (got {o.diffraction!r})")
+    if o.diffraction == "wave":
+        _require(m.pinhole_shape == "square", "optics.diffraction = 'wave' needs square pinholes "
+                 f"(mask.pinhole_shape = {m.pinhole_shape!r}): a round hole's diffraction does not separate per axis")
+        longest = max((*p.primaries_nm, e.wavelength_nm) if e.chromatic else (e.wavelength_nm,))
+        angle = longest * 1e-6 / m.pinhole_size_mm
+        _require(angle <= MAX_DIFFRACTION_ANGLE,
+                 f"mask.pinhole_size_mm = {m.pinhole_size_mm:g} mm is {1 / angle:.3g} wavelengths ({longest:g} nm): "
+                 f"its diffraction (lambda/s = {angle:.3g} rad) is beyond the paraxial wave model "
+                 f"(at most {MAX_DIFFRACTION_ANGLE:g} rad, a hole of {longest * 1e-6 / MAX_DIFFRACTION_ANGLE:.3g} mm)")
 
 
 # ---- loading ---------------------------------------------------------------------------

@@ -41,6 +41,17 @@ holds exactly (the displacements only move the cell a ray is seen in); the appro
 x-y correlation of the displacements within a block (0.1 % interior RMS for strong aberrations at
 the default 16 blocks, ``tests/test_projection_eyes.py``).
 
+Diffraction (``[optics] diffraction = "wave"``, :mod:`vcsim.diffraction`): each ray's "lands in
+pixel" indicator becomes the pixel's emitting interval blurred by the hole's Wigner distribution
+(scalar, paraxial at the hole, incoherent pixels and holes, geometric eye), per axis and per strip
+of the square hole (``Quadrature.diffraction_strips``), in closed form (:func:`_wave_overlaps`).
+The contract holds: all-ones gives exactly 1 in the interior (the kernel has unit mass and its
+truncated tail is renormalised), the adjoint is exact, and as lambda -> 0 the weights tend to the
+geometric ones (linearly in lambda). Diffraction lets every pixel under a cell's blur reach it,
+so the explicit matrix is dense across the blur; the operator is kept instead as a sum of
+Kronecker products of per-axis 1-D operators (:class:`_KroneckerTerms`, exact), built in about
+twice the geometric time. An eye whose wavefront couples x and y is assembled explicitly.
+
 Approximations beyond the contract, tested in ``tests/test_projection.py`` (and, for the eye
 models, ``tests/test_projection_eyes.py``) against brute-force Monte Carlo with exact 3-D Snell
 refraction:
@@ -68,6 +79,7 @@ import scipy.sparse as sp
 
 from vcsim import memory
 from vcsim.config import DisplayConfig
+from vcsim.diffraction import sinc2_potential, strip_widths, tail_margin_mm, wavenumber_per_mm
 from vcsim.errors import VcsimError
 from vcsim.optics import (
     blur_factor,
@@ -95,6 +107,14 @@ class Quadrature:
                      correlation is dropped (at most pupil_cells; the
                      thin lens, defocus and 0/90 deg astigmatism do not
                      use it). Build time grows about linearly with it.
+    diffraction_     strips across a square hole, per axis, for the wave     4
+    strips           model (``optics.diffraction = "wave"``): each strip
+                     spreads its light by its own share of the hole's
+                     Wigner distribution (even; 2 = one Fraunhofer kernel
+                     for the whole hole)
+    diffraction_tail the fraction of a hole's diffraction kernel left out    0.02
+                     beyond the pixels kept (its 1/t^2 tails), returned to
+                     the kept part so that white stays white
     ================ ====================================================== =======
     """
 
@@ -102,6 +122,8 @@ class Quadrature:
     subsamples: int = 8
     hole_cells: int = 6
     aberration_cells: int = 16
+    diffraction_strips: int = 4
+    diffraction_tail: float = 0.02
 
 
 @dataclass
@@ -301,7 +323,7 @@ def _block_weight(weight: np.ndarray, block: np.ndarray, n_cells: int, n_blocks:
 
 def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadrature,
                 hole_edges: np.ndarray, beta: float | None = None,
-                extra: np.ndarray | None = None) -> _AxisTable:
+                extra: np.ndarray | None = None, wave: _Wave | None = None) -> _AxisTable:
     """1-D overlaps along one axis (coordinate increasing with the pixel index).
 
     ``beta``: this axis' blur factor (default the thin lens's, :func:`~vcsim.optics.blur_factor`).
@@ -309,6 +331,7 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     subsamples) displacement of the perceived position along this axis that the aberration adds
     in each block of the other axis' pupil coordinate (:func:`_aberration_shifts`); the table's
     pupil cells are then the blocks x cells "virtual" cells, block-major.
+    ``wave``: None (geometric optics), or the hole's diffraction (:func:`_wave_overlaps`).
     """
     p, k = cfg.panel.pitch_mm, cfg.mask.pixels_per_pinhole
     kp, s = k * p, cfg.mask.pinhole_size_mm
@@ -335,6 +358,8 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     reach = land1 * s / 2
     px_lo = np.floor((land0 - reach).min(axis=(1, 2)) / p).astype(int)
     px_hi = np.floor((land0 + reach).max(axis=(1, 2)) / p).astype(int)
+    if wave is not None:                                             # the diffraction kernel's reach
+        px_lo, px_hi = px_lo - wave.margin_px, px_hi + wave.margin_px
     shift = alpha * beta                                             # P = X + xi - alpha beta
     if extra is not None:                                            # ... + the aberration's shift
         shift = shift - extra.reshape(shift.shape)
@@ -347,7 +372,12 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
                    f"a {cfg.eye.pupil_mm:g} mm pupil at {cfg.eye.distance_mm:g} mm)")
 
     # ---- closed-form overlap: hole sub-interval ∩ "seen in cell" ∩ "lands in pixel" ----
-    if extra is None:
+    if wave is not None:                 # ... with "lands in pixel" blurred by the hole's diffraction
+        length = _wave_overlaps(shift, land0, land1, slope, gap, n, hole_x, cell_lo, px_lo, n_cell, n_pix,
+                                kp, p, s, half_emit, wave)
+        cell = np.repeat(cell_lo[:, None] + np.arange(n_cell), n_pix, axis=1)    # dc-major pairs
+        pixel = np.tile(px_lo[:, None] + np.arange(n_pix), (1, n_cell))
+    elif extra is None:
         pix = px_lo[:, None] + np.arange(n_pix)                      # (holes, n_pix)
         pix_lo = ((pix * p + p / 2 - half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
         pix_hi = ((pix * p + p / 2 + half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
@@ -372,7 +402,7 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
 
     # ---- keep the pairs that carry light, padded to a common count ----
     inside = (cell >= 0) & (cell < n_holes) & (pixel >= 0) & (pixel < n_px)
-    used = (length.max(axis=(2, 3)) > 0) & inside
+    used = (np.abs(length).max(axis=(2, 3)) > 0) & inside          # (a wave weight may dip below 0)
     n_pairs = max(int(used.sum(axis=1).max()), 1)
     order = np.argsort(~used, axis=1, kind="stable")[:, :n_pairs]
     take = lambda arr: np.take_along_axis(arr, order, axis=1)  # noqa: E731
@@ -380,6 +410,105 @@ def _axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratu
     valid = take(used)
     length[~valid] = 0.0
     return _AxisTable(length, np.where(valid, take(cell), 0), np.where(valid, take(pixel), 0), valid)
+
+
+@dataclass(frozen=True)
+class _Wave:
+    """The wave model's inputs to :func:`_axis_table` (:mod:`vcsim.diffraction`)."""
+
+    k: float                             # wavenumber, rad / mm
+    edges: np.ndarray                    # strip edges across the hole, mm (symmetric)
+    widths: list                         # (w0, w1) chord widths per strip
+    margin_px: int                       # pixels kept past a hole's geometric reach, each side
+
+    @classmethod
+    def of(cls, cfg: DisplayConfig, quad: Quadrature) -> _Wave | None:
+        if cfg.optics.diffraction == "none":
+            return None
+        strips = quad.diffraction_strips
+        if strips < 2 or strips % 2:
+            raise VcsimError(f"the wave model needs an even number of hole strips >= 2 (got {strips})")
+        s, nm = cfg.mask.pinhole_size_mm, cfg.eye.wavelength_nm
+        edges = np.linspace(-s / 2, s / 2, strips + 1)
+        reach = tail_margin_mm(nm, s, cfg.spacer.gap_mm / cfg.spacer.index, quad.diffraction_tail)
+        return cls(wavenumber_per_mm(nm), edges, strip_widths(edges, s), int(math.ceil(reach / cfg.panel.pitch_mm)))
+
+    def reach_mm(self, cfg: DisplayConfig) -> float:
+        """How far past the geometric landing the kept kernel reaches on the panel."""
+        return self.margin_px * cfg.panel.pitch_mm
+
+
+def _wave_overlaps(shift, land0, land1, slope, gap: float, index: float, hole_x, cell_lo, px_lo, n_cell: int,
+                   n_pix: int, kp: float, p: float, s: float, half_emit: float, wave: _Wave) -> np.ndarray:
+    """:func:`_axis_table`'s weights with the hole's diffraction (:mod:`vcsim.diffraction`).
+
+    For each pupil sub-sample the hole splits at the one cell boundary inside it (holes are
+    narrower than their pitch) into a part seen in cell ``c`` and one seen in ``c + 1``; each
+    part's weight for pixel i is the second difference of the strips' kernel potentials at the
+    part's ends and the pixel's emitting edges (all in hole coordinates, where the kernel's scale
+    is ``kappa = k cos^3(theta) (dL/dx) / (dL/dt)``: direction sines per unit landing, mapped to
+    the hole). The kernel is kept over the ``n_pix`` pixels of the hole's box and renormalised to
+    the part's length there (white stays white; the dropped tail is at most ``diffraction_tail``).
+    Returns (holes, n_cell * n_pix, pupil cells, 1), pairs cell-major, like :func:`_local_overlaps`.
+    """
+    n_holes, n_v = land0.shape[:2]
+    lever = refracted_offset_slope(slope, gap, index)                      # dL/dt at fixed x
+    kappa = wave.k * land1 / lever / (1.0 + slope * slope) ** 1.5         # (holes, cells, subs)
+    memory.require(8.0 * land0.size * (n_pix + 3) * (len(wave.widths) + 6),
+                   f"the wave projection ({n_pix} panel pixels x {n_v} pupil cells per pinhole)")
+    # ---- the panel edges that matter, in hole coordinates: box | emitting edges | box ----
+    pix = px_lo[:, None] + np.arange(n_pix)
+    if half_emit * 2 < p:
+        emit = np.stack([pix * p + p / 2 - half_emit, pix * p + p / 2 + half_emit], axis=2).reshape(n_holes, -1)
+        lo_i, hi_i = np.arange(1, 2 * n_pix, 2), np.arange(2, 2 * n_pix + 1, 2)
+    else:                                                                  # pixels tile: shared edges
+        emit = np.concatenate([pix * p, (pix[:, -1:] + 1) * p], axis=1)
+        lo_i, hi_i = np.arange(1, n_pix + 1), np.arange(2, n_pix + 2)
+    panel = np.concatenate([px_lo[:, None] * p, emit, (px_lo[:, None] + n_pix) * p], axis=1)
+    edge = (panel[:, :, None, None] - land0[:, None]) / land1[:, None]     # (holes, edges, cells, subs)
+    scale = kappa[:, None]
+
+    # ---- the cut: the cell of the hole's left end, and where its right neighbour starts ----
+    pos = hole_x[:, None, None] - shift                                    # perceived hole centre
+    c_left = np.floor((pos - s / 2) / kp)
+    cut = np.clip((c_left + 1) * kp - pos, -s / 2, s / 2)
+    dc_left = (c_left - cell_lo[:, None, None]).astype(np.int64)
+
+    # ---- potentials: the whole hole's, and its left part's (strips left of the cut, + the cut) ----
+    whole = np.zeros_like(edge)
+    left = np.zeros_like(edge)
+    cache: dict[tuple[int, float], np.ndarray] = {}
+
+    def potential(i: int, w: float) -> np.ndarray:                        # Psi(kappa w (X - e_i))
+        if (i, w) not in cache:
+            cache[(i, w)] = sinc2_potential(scale * w * (edge - wave.edges[i]))
+        return cache[(i, w)]
+
+    w0_cut, w1_cut = np.zeros_like(cut), np.zeros_like(cut)
+    for j, (w0, w1) in enumerate(wave.widths):
+        lo, hi = wave.edges[j], wave.edges[j + 1]
+        strip = (potential(j, w0) - potential(j + 1, w0)
+                 - ((potential(j, w1) - potential(j + 1, w1)) if w1 > 0 else 0.0)) / (w0 - w1)
+        whole += strip
+        left += np.where((cut >= hi)[:, None], strip, 0.0)
+        inside = (cut > lo) & (cut < hi)
+        w0_cut, w1_cut = np.where(inside, w0, w0_cut), np.where(inside, w1, w1_cut)
+        left += np.where(inside[:, None], (potential(j, w0) - (potential(j, w1) if w1 > 0 else 0.0)) / (w0 - w1), 0.0)
+    split = w0_cut > 0                                                     # the cut is inside the hole
+    at_cut = np.where(split[:, None], sinc2_potential(scale * w0_cut[:, None] * (edge - cut[:, None]))
+                      - sinc2_potential(scale * w1_cut[:, None] * (edge - cut[:, None])), 0.0)
+    left -= at_cut / np.where(split, w0_cut - w1_cut, 1.0)[:, None]
+    right = whole - left
+
+    # ---- per pixel: a difference across its edges; renormalised over the box; sorted by cell ----
+    out = np.zeros((n_holes, n_cell, n_pix, n_v))
+    for part, length, dc in ((left, cut + s / 2, dc_left), (right, s / 2 - cut, dc_left + 1)):
+        weight = (part[:, hi_i] - part[:, lo_i]) / scale                  # (holes, pixels, cells, subs)
+        box = (part[:, -1] - part[:, 0]) / kappa
+        weight *= np.divide(length, box, out=np.zeros_like(box), where=(length > 0) & (box > 0))[:, None]
+        for c in range(n_cell):
+            out[:, c] += np.where((dc == c)[:, None], weight, 0.0).mean(axis=3)
+    return out.reshape(n_holes, n_cell * n_pix, n_v, 1)
 
 
 def _local_overlaps(shift, land0, land1, reach, hole_x, hole_edges, cell_lo, px_lo, n_cell: int, n_pix: int,
@@ -490,6 +619,113 @@ def _product(blocks: list[sp.csr_matrix], x: np.ndarray) -> np.ndarray:
     return np.concatenate(list(_POOL.map(lambda b: b @ x, blocks)))
 
 
+def _assemble(cfg: DisplayConfig, quad: Quadrature, tx: _AxisTable, ty: _AxisTable, weight: np.ndarray,
+              hole_weight: np.ndarray, extra_x, block, dtype) -> sp.csr_matrix:
+    """The explicit CSR matrix: one row per cell, entries grouped by the cell's x and y pairs."""
+    h, w = cfg.lightfield_height, cfg.lightfield_width
+    entries = float(h * w) * _group_size(tx, w) * _group_size(ty, h)
+    inner_size = float(ty.length[0, 0].size) * tx.valid.size      # W^T fx^T, dense (+ fy, sparse)
+    pairs = 4.0 * tx.valid.size * ty.valid.size * (1 if extra_x is None else 2)  # + a block's part
+    memory.require(pairs + 40.0 * entries + 4.0 * inner_size + 12.0 * ty.length.size,
+                   f"the projection matrix ({entries:.3g} non-zeros for {h}x{w} cells)")
+    fx = tx.length.reshape(tx.valid.size, -1).astype(dtype)
+    fy = ty.length.reshape(ty.valid.size, -1).astype(dtype)
+    # (y pairs, x pairs) = fy W^T fx^T as sparse x dense products, not BLAS GEMMs: SciPy sums
+    # each entry over the non-zeros in index order, so the weights (and every result built on
+    # them) are bit-identical whatever the BLAS, its thread count or the CPU it picked kernels
+    # for. OpenBLAS's float32 GEMM is not: its AVX2 kernels round differently with 1 thread (a
+    # Dask worker: OPENBLAS_NUM_THREADS=1) and with several (tests/test_sweep.py). fy is sparse
+    # (a pair is seen from few pupil cells), so this is as fast as the GEMM.
+    if extra_x is None:
+        inner = sp.csr_matrix(weight.T.astype(dtype)) @ np.ascontiguousarray(fx.T)
+        pair_weight = sp.csr_matrix(fy) @ inner
+    else:                                # each pupil cell's weight between its two virtual cells
+        weight_t = _block_weight(weight, block, quad.pupil_cells, extra_x.shape[0], hole_weight.shape[0])
+        inner = weight_t.astype(dtype) @ np.ascontiguousarray(fx.T)
+        pair_weight, x_position = _blocked_product(fy, inner, extra_x.shape[0], dtype)
+
+    # ---- assemble CSR: one row per cell, entries grouped by the cell's x and y pairs ----
+    gx, gy = _group_by_cell(tx, w), _group_by_cell(ty, h)        # -1 pads -> zero weight
+    padded = np.pad(pair_weight, ((0, 1), (0, 1)))
+    nx = np.int32(padded.shape[1])
+    px = gx if extra_x is None else np.where(gx >= 0, x_position[gx], -1).astype(np.int32)
+    data = np.take(padded, gy[:, None, :, None] * nx + px[None, :, None, :])  # (h, w, Gy, Gx)
+    col_x = np.append(tx.pixel.ravel(), 0).astype(np.int32)[gx]
+    col_y = np.append(ty.pixel.ravel(), 0).astype(np.int32)[gy] * np.int32(cfg.panel.width_px)
+    cols = col_y[:, None, :, None] + col_x[None, :, None, :]
+    indptr = np.arange(h * w + 1, dtype=np.int32) * np.int32(gx.shape[1] * gy.shape[1])
+    n_px = cfg.panel.width_px * cfg.panel.height_px
+    matrix = sp.csr_matrix((data.ravel(), cols.ravel(), indptr), shape=(h * w, n_px))
+    matrix.eliminate_zeros()
+    return matrix
+
+
+
+class _KroneckerTerms:
+    """The operator as ``P = sum_r Ay_r (x) Ax_r``: per-axis 1-D operators, for a separable light field.
+
+    With square holes and no x-y coupling in the eye, ``pair_weight = fy W fx^T`` (pupil-cell
+    weights W) factorises over the rows of W: grouping equal rows (a disk's rows pair up by its
+    symmetry: 16 groups for 32 cells), term r has ``Ay_r`` = the y table summed over its group's
+    pupil rows and ``Ax_r`` = the x table weighted by the group's row of W. Exact (no rank
+    truncation); ``P l = sum_r Ay_r L Ax_r^T`` costs ``R (nnz(Ay) W_px + nnz(Ax) h)`` instead of the
+    explicit matrix's non-zeros, which diffraction makes dense across each cell's blur (every
+    pixel a cell's blur covers reaches it through some view).
+    """
+
+    def __init__(self, tx: _AxisTable, ty: _AxisTable, weight: np.ndarray, cfg: DisplayConfig, dtype):
+        h, w = cfg.lightfield_height, cfg.lightfield_width
+        self.shape_y, self.shape_x = (h, cfg.panel.height_px), (w, cfg.panel.width_px)
+        rows, group = np.unique(weight.T, axis=0, return_inverse=True)           # (y inner, x inner)
+        members = (group.reshape(-1)[:, None] == np.arange(rows.shape[0])[None, :]).astype(float)
+        self.terms = rows.shape[0]
+        # sparse x dense, summed in index order: bit-identical whatever the BLAS or its threads
+        ay = sp.csr_matrix(ty.length.reshape(ty.valid.size, -1)) @ members     # (y pairs, R)
+        ax = sp.csr_matrix(tx.length.reshape(tx.valid.size, -1)) @ rows.T       # (x pairs, R)
+        self.ay = self._stack(ay, ty, self.shape_y, dtype)                     # (R h, H_px)
+        self.ax = self._stack(ax, tx, self.shape_x, dtype)                     # (R w, W_px)
+        self.nnz = self.ay.nnz * self.ax.nnz // max(self.terms, 1)
+        ax_cat = sp.hstack([self.ax[r * w:(r + 1) * w] for r in range(self.terms)], format="csr")
+        self._apply = (_row_blocks(self.ay), _row_blocks(ax_cat))                 # Ay, [Ax_1 ... Ax_R]
+        self._adjoint = (_row_blocks(ax_cat.T.tocsr()), _row_blocks(self.ay.T.tocsr()))  # [Ax_r^T], [Ay_r^T]
+
+    def _stack(self, values: np.ndarray, table: _AxisTable, shape: tuple[int, int], dtype) -> sp.csr_matrix:
+        """The R 1-D operators stacked: row ``r * cells + cell``, column the pixel, duplicates summed."""
+        keep = table.valid.ravel()
+        cell, pixel = table.cell.ravel()[keep], table.pixel.ravel()[keep]
+        r = np.repeat(np.arange(self.terms), keep.sum())
+        out = sp.csr_matrix((values[keep].T.ravel().astype(dtype), (r * shape[0] + np.tile(cell, self.terms),
+                                                                   np.tile(pixel, self.terms))),
+                            shape=(self.terms * shape[0], shape[1]))
+        out.sum_duplicates()
+        out.eliminate_zeros()
+        return out
+
+    def apply(self, pattern: np.ndarray) -> np.ndarray:
+        """(H_px, W_px, C) -> (h, w, C): ``sum_r Ay_r L Ax_r^T``."""
+        (h, n_y), (w, n_x), c = self.shape_y, self.shape_x, pattern.shape[2]
+        t = _product(self._apply[0], pattern.reshape(n_y, n_x * c))                # (R h, W_px C): Ay_r L
+        t = t.reshape(self.terms, h, n_x, c).transpose(0, 2, 1, 3).reshape(self.terms * n_x, h * c)
+        return _product(self._apply[1], t).reshape(w, h, c).transpose(1, 0, 2)     # sum_r Ax_r (Ay_r L)^T
+
+    def adjoint(self, perceived: np.ndarray) -> np.ndarray:
+        """(h, w, C) -> (H_px, W_px, C): ``sum_r Ay_r^T Y Ax_r``."""
+        (h, n_y), (w, n_x), c = self.shape_y, self.shape_x, perceived.shape[2]
+        z = _product(self._adjoint[0], np.ascontiguousarray(perceived.transpose(1, 0, 2)).reshape(w, h * c))
+        z = z.reshape(self.terms, n_x, h, c).transpose(0, 2, 1, 3).reshape(self.terms * h, n_x * c)  # Y Ax_r
+        return _product(self._adjoint[1], z).reshape(n_y, n_x, c)
+
+    def explicit(self) -> sp.csr_matrix:
+        """``sum_r kron(Ay_r, Ax_r)`` as one CSR matrix (cells row-major, pixels row-major)."""
+        (h, _), (w, _) = self.shape_y, self.shape_x
+        memory.require(24.0 * self.nnz, f"the explicit wave projection matrix (up to {self.nnz:.3g} non-zeros)")
+        out = None
+        for r in range(self.terms):
+            part = sp.kron(self.ay[r * h:(r + 1) * h], self.ax[r * w:(r + 1) * w], format="csr")
+            out = part if out is None else out + part
+        return out
+
+
 class LightFieldProjection:
     """The analytic projection P from a panel pattern to the perceived image.
 
@@ -502,7 +738,9 @@ class LightFieldProjection:
     ========== ========================================================= ==========
 
     ``apply`` maps (k h, k w[, C]) patterns to (h, w[, C]) perceived images, ``adjoint`` back;
-    ``matrix`` is the explicit (h w) x (k h k w) scipy.sparse CSR matrix (row-major pixels).
+    ``matrix`` is the explicit (h w) x (k h k w) scipy.sparse CSR matrix (row-major pixels; for
+    the wave model built on first use from its Kronecker terms). ``wave`` is None for geometric
+    optics, else the diffraction model's inputs.
     ``eye`` is None for the thin lens (``eye.model = "thin-lens"``, the original code path), else
     the :class:`ReducedEye` integrated (its ``describe()`` says what the reduction keeps).
     """
@@ -539,7 +777,7 @@ class LightFieldProjection:
         weight = np.kron(pupil_weight, hole_weight) / norm           # (x inner, y inner)
 
         # ---- the aberration's x-y coupling: per-block displacements (virtual pupil cells) ----
-        beta_x = beta_y = extra_x = extra_y = None
+        beta_x = beta_y = extra_x = extra_y = block = None
         if red is not None:
             beta_x, beta_y = red.beta
             if red.residual is not None:
@@ -549,71 +787,64 @@ class LightFieldProjection:
                 extra_x, extra_y, block = _aberration_shifts(red, cfg, quad, pupil_weight)
 
         # ---- per-axis overlaps; y runs downwards (row index), so the eye's y flips ----
-        tx = _axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, hole_edges, beta_x, extra_x)
-        ty = _axis_table(cfg, cfg.panel.height_px, -cfg.eye.offset_y_mm, quad, hole_edges, beta_y, extra_y)
-        entries = float(h * w) * _group_size(tx, w) * _group_size(ty, h)
-        inner_size = float(ty.length[0, 0].size) * tx.valid.size      # W^T fx^T, dense (+ fy, sparse)
-        pairs = 4.0 * tx.valid.size * ty.valid.size * (1 if extra_x is None else 2)  # + a block's part
-        memory.require(pairs + 40.0 * entries + 4.0 * inner_size + 12.0 * ty.length.size,
-                       f"the projection matrix ({entries:.3g} non-zeros for {h}x{w} cells)")
-        fx = tx.length.reshape(tx.valid.size, -1).astype(dtype)
-        fy = ty.length.reshape(ty.valid.size, -1).astype(dtype)
-        # (y pairs, x pairs) = fy W^T fx^T as sparse x dense products, not BLAS GEMMs: SciPy sums
-        # each entry over the non-zeros in index order, so the weights (and every result built on
-        # them) are bit-identical whatever the BLAS, its thread count or the CPU it picked kernels
-        # for. OpenBLAS's float32 GEMM is not: its AVX2 kernels round differently with 1 thread (a
-        # Dask worker: OPENBLAS_NUM_THREADS=1) and with several (tests/test_sweep.py). fy is sparse
-        # (a pair is seen from few pupil cells), so this is as fast as the GEMM.
-        if extra_x is None:
-            inner = sp.csr_matrix(weight.T.astype(dtype)) @ np.ascontiguousarray(fx.T)
-            pair_weight = sp.csr_matrix(fy) @ inner
-        else:                                # each pupil cell's weight between its two virtual cells
-            weight_t = _block_weight(weight, block, quad.pupil_cells, extra_x.shape[0], hole_weight.shape[0])
-            inner = weight_t.astype(dtype) @ np.ascontiguousarray(fx.T)
-            pair_weight, x_position = _blocked_product(fy, inner, extra_x.shape[0], dtype)
-
-        # ---- assemble CSR: one row per cell, entries grouped by the cell's x and y pairs ----
-        gx, gy = _group_by_cell(tx, w), _group_by_cell(ty, h)        # -1 pads -> zero weight
-        padded = np.pad(pair_weight, ((0, 1), (0, 1)))
-        nx = np.int32(padded.shape[1])
-        px = gx if extra_x is None else np.where(gx >= 0, x_position[gx], -1).astype(np.int32)
-        data = np.take(padded, gy[:, None, :, None] * nx + px[None, :, None, :])  # (h, w, Gy, Gx)
-        col_x = np.append(tx.pixel.ravel(), 0).astype(np.int32)[gx]
-        col_y = np.append(ty.pixel.ravel(), 0).astype(np.int32)[gy] * np.int32(cfg.panel.width_px)
-        cols = col_y[:, None, :, None] + col_x[None, :, None, :]
-        indptr = np.arange(h * w + 1, dtype=np.int32) * np.int32(gx.shape[1] * gy.shape[1])
-        n_px = cfg.panel.width_px * cfg.panel.height_px
-        matrix = sp.csr_matrix((data.ravel(), cols.ravel(), indptr), shape=(h * w, n_px))
-        matrix.eliminate_zeros()
-        if matrix.nnz == 0:
+        self.wave = wave = _Wave.of(cfg, quad)
+        tx = _axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, hole_edges, beta_x, extra_x, wave)
+        ty = _axis_table(cfg, cfg.panel.height_px, -cfg.eye.offset_y_mm, quad, hole_edges, beta_y, extra_y, wave)
+        if wave is not None and extra_x is None:   # the diffracted operator: a sum of Kronecker products
+            self._terms = _KroneckerTerms(tx, ty, weight, cfg, dtype)
+            self._matrix = None
+            seen = self._terms.nnz > 0
+        else:
+            self._terms = None
+            self._matrix = _assemble(cfg, quad, tx, ty, weight, hole_weight, extra_x, block, dtype)
+            self._blocks = _row_blocks(self._matrix)
+            self._blocks_t = _row_blocks(self._matrix.T.tocsr())
+            seen = self._matrix.nnz > 0
+        if not seen:
             raise VcsimError(f"the eye sees none of the display: no ray from the {cfg.eye.pupil_mm:g} mm pupil at "
                              f"({cfg.eye.offset_x_mm:g}, {cfg.eye.offset_y_mm:g}) mm through a pinhole reaches "
                              f"the {cfg.width_mm:g} x {cfg.height_mm:g} mm panel")
-        self.matrix = matrix
-        self._blocks = _row_blocks(matrix)
-        self._blocks_t = _row_blocks(matrix.T.tocsr())
 
     # ---- operator interface ---------------------------------------------------------------
+    @property
+    def matrix(self) -> sp.csr_matrix:
+        """The explicit (h w) x (k h k w) CSR matrix (for the wave model built on first use)."""
+        if self._matrix is None:
+            self._matrix = self._terms.explicit()
+        return self._matrix
+
+    @property
+    def dtype(self):
+        return (self._terms.ay if self._matrix is None else self._matrix).dtype
+
     def _flat(self, image: np.ndarray, shape: tuple[int, int], what: str) -> np.ndarray:
         image = np.asarray(image)
         if image.shape[:2] != shape or image.ndim not in (2, 3):
             raise VcsimError(f"{what} must be {shape[1]}x{shape[0]} (w x h), got "
                              f"{image.shape[1] if image.ndim > 1 else '?'}x{image.shape[0]}")
-        return image.reshape(shape[0] * shape[1], -1).astype(self.matrix.dtype, copy=False)
+        return image.reshape(shape[0] * shape[1], -1).astype(self.dtype, copy=False)
 
     def apply(self, pattern: np.ndarray) -> np.ndarray:
         """Perceived image P l of a panel pattern (linear radiance)."""
-        out = _product(self._blocks, self._flat(pattern, self.pattern_shape, "pattern"))
+        flat = self._flat(pattern, self.pattern_shape, "pattern")
+        if self._terms is not None:
+            out = self._terms.apply(flat.reshape(self.pattern_shape + (-1,)))
+        else:
+            out = _product(self._blocks, flat)
         return out.reshape(self.perceived_shape + np.shape(pattern)[2:])
 
     def adjoint(self, perceived: np.ndarray) -> np.ndarray:
         """P^T y: back-projection of a perceived-image-shaped array onto the panel."""
-        out = _product(self._blocks_t, self._flat(perceived, self.perceived_shape, "perceived image"))
+        flat = self._flat(perceived, self.perceived_shape, "perceived image")
+        if self._terms is not None:
+            out = self._terms.adjoint(flat.reshape(self.perceived_shape + (-1,)))
+        else:
+            out = _product(self._blocks_t, flat)
         return out.reshape(self.pattern_shape + np.shape(perceived)[2:])
 
     def column_sums(self) -> np.ndarray:
         """P^T 1 as a pattern-shaped array: each pixel's total weight in the perceived image."""
-        return self.adjoint(np.ones(self.perceived_shape, dtype=self.matrix.dtype))
+        return self.adjoint(np.ones(self.perceived_shape, dtype=self.dtype))
 
     def sparse(self) -> sp.csr_matrix:
         """The explicit matrix in canonical float64 CSR form (duplicates summed, sorted)."""
@@ -623,22 +854,25 @@ class LightFieldProjection:
 
     def interior(self) -> np.ndarray:
         """Boolean (h, w) mask of the interior cells (:func:`interior_cells`)."""
-        return interior_cells(self.cfg)
+        return interior_cells(self.cfg, self.quadrature)
 
 
-def interior_cells(cfg: DisplayConfig) -> np.ndarray:
+def interior_cells(cfg: DisplayConfig, quadrature: Quadrature | None = None) -> np.ndarray:
     """Boolean (h, w) mask of cells farther than the blur radius from the display edge.
 
     The margin adds the largest chief-ray landing offset (rays from edge pinholes can land
-    beyond the panel) and one pinhole pitch. All-ones patterns give 1 exactly here. The blur
-    radius is the thin lens's ``a |1 - d_o/d_f| / 2``; for another eye model, per axis, that of
-    its :class:`ReducedEye` (astigmatic lens plus the aberration's largest landing offset).
+    beyond the panel), one pinhole pitch and, for the wave model, the reach of the kept
+    diffraction kernel on the panel (:class:`_Wave`). All-ones patterns give 1 exactly here. The
+    blur radius is the thin lens's ``a |1 - d_o/d_f| / 2``; for another eye model, per axis, that
+    of its :class:`ReducedEye` (astigmatic lens plus the aberration's largest landing offset).
     """
     kp = cfg.pinhole_pitch_mm
     half = np.array([cfg.width_mm, cfg.height_mm]) / 2
     eye = np.array([cfg.eye.offset_x_mm, cfg.eye.offset_y_mm])
     reach = (half + np.abs(eye) + cfg.eye.pupil_mm / 2) / cfg.eye.distance_mm
     landing = refracted_offset(reach, cfg.spacer.gap_mm, cfg.spacer.index).max()
+    wave = _Wave.of(cfg, quadrature or Quadrature())
+    landing += 0.0 if wave is None else wave.reach_mm(cfg)
     if cfg.eye.model == "thin-lens":
         margin_x = margin_y = circle_of_confusion_mm(cfg.eye) / 2 + landing + kp
     else:

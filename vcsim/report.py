@@ -54,6 +54,43 @@ def evaluate(P: LightFieldProjection, result: SolveResult, target: np.ndarray):
     return {**corrected, "flags": regime_flags(P.cfg), "uncorrected": uncorrected}, shown
 
 
+def with_diffraction(cfg: DisplayConfig, model: str) -> DisplayConfig:
+    """``cfg`` with ``optics.diffraction = model`` (``"none"`` or ``"wave"``)."""
+    return cfg if cfg.optics.diffraction == model else cfg.replace("optics", diffraction=model)
+
+
+def diffraction_comparison(cfg: DisplayConfig, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
+                           wave_result: SolveResult | None = None, progress: bool = False) -> dict:
+    """What the holes' diffraction costs a prefilter, and how much a wave-aware solve wins back.
+
+    Solves Eq. 7.4 with the geometric operator and with the wave operator (``wave_result``, if
+    given, is that solve), and judges both by the wave model (what the diffracting display shows),
+    on the wave model's judged cells (a subset of the geometric ones), against the scaled target:
+
+    * ``psnr_db_geometric_self``: the geometric solve as its own (geometric) model predicts it;
+    * ``psnr_db_geometric_judged_wave``: the same pattern seen through the diffracting holes;
+    * ``psnr_db_wave_aware``: the wave-aware solve, seen through them;
+    * ``lost_db`` = self - judged_wave (what ignoring diffraction costs), ``won_back_db`` =
+      wave_aware - judged_wave; Michelson contrasts likewise; ``throughput``: the mask's open
+      fraction.
+    """
+    geometric, wave = with_diffraction(cfg, "none"), with_diffraction(cfg, "wave")
+    P_geo, P_wave = projection_for(geometric), projection_for(wave)
+    mask = judged_cells(P_wave)
+    target = colour_target(cfg, target)
+    geo = solve(P_geo, target, bias=bias, method=method, progress=progress)
+    aware = wave_result or solve(P_wave, target, bias=bias, method=method, progress=progress)
+    seen = P_wave.apply(geo.pattern).astype(np.float64)
+    rows = {"geometric_self": geo.perceived, "geometric_judged_wave": seen, "wave_aware": aware.perceived}
+    out = {f"psnr_db_{name}": metrics.psnr_db(image, geo.goal, mask) for name, image in rows.items()}
+    out.update({f"contrast_{name}": metrics.michelson_contrast(image, mask) for name, image in rows.items()})
+    out["lost_db"] = out["psnr_db_geometric_self"] - out["psnr_db_geometric_judged_wave"]
+    out["won_back_db"] = out["psnr_db_wave_aware"] - out["psnr_db_geometric_judged_wave"]
+    out["throughput"] = geometry_report(cfg)["mask_open_fraction"]
+    out["judged_cells"] = int(mask.sum())
+    return out
+
+
 @dataclass
 class MethodOutcome:
     """What :func:`solve_method` produced.
@@ -121,6 +158,9 @@ def solve_method(cfg: DisplayConfig, target: np.ndarray, method: str = "fast", *
     else:
         result = solve(P, target, bias=bias, method=method, progress=progress)
     report, _ = evaluate(P, result, target)
+    if cfg.optics.diffraction == "wave" and method in METHODS:
+        report["diffraction"] = diffraction_comparison(cfg, target, bias=bias, method=method, wave_result=result,
+                                                       progress=progress)
     display = (f"light-field display: a {cfg.panel.width_px}x{cfg.panel.height_px} panel pattern behind the "
                f"pinhole mask ({cfg.mask.pixels_per_pinhole}x{cfg.mask.pixels_per_pinhole} views per pinhole)")
     return MethodOutcome(method, display, result.pattern, result.perceived,
