@@ -395,6 +395,15 @@ def cmd_validate(args) -> None:
         print(f"{name:<14}{r['psnr_db']:>12.2f}{r['ssim']:>8.3f}{p['psnr_db']:>13.2f}{p['ssim']:>8.3f}"
               f"{m[name]['agreement_psnr_db']:>14.2f}{m[name]['noise_floor_psnr_db']:>12.2f}"
               f"{100 * z['failing_fraction']:>13.2f}%  {'agrees within the noise' if z['passed'] else 'DISAGREES'}")
+    print(f"diffraction (the renders and predictions above are geometric; the wave model at "
+          f"{cfg.eye.wavelength_nm:g} nm):")
+    for name in CASES:
+        d = m[name]["diffraction"]
+        print(f"  {name:<14}PSNR {d['geometric_psnr_db']:.2f} dB geometric, {d['wave']['psnr_db']:.2f} dB wave "
+              f"({-d['gap_db']:+.2f} dB); the two {d['z_rms']:.2f} render s.e. apart (RMS): "
+              + ("within the render's noise, its agreement holds for the diffracting hardware" if d["meaningful"]
+                 else f"{100 * d['resolved_fraction']:.1f}% of cells beyond the noise, the agreement does not "
+                      "carry over to the diffracting hardware"))
     field = m["prefiltered"]["field"]
     if cfg.eye.model == "schematic" and field["edges"]["cells"] and field["centre"]["cells"]:
         c, e = field["centre"], field["edges"]

@@ -20,6 +20,13 @@ between the rendered and the predicted perceived image; ``noise_floor_psnr_db`` 
 mean cell variance) is what it would be if the model were exact and only the render's noise
 remained.
 
+Mitsuba traces rays: the renders are geometric, and so is the prediction they are checked against
+(``optics.diffraction = "none"``, whatever the model says; the solve uses the model as given,
+so ``optics.diffraction = "wave"`` solves a wave-aware pattern). Beside it every case carries the
+wave model's prediction of the same display (``*_wave``) and :func:`diffraction_gap`: what
+diffraction costs the image in dB, and whether the difference exceeds the render's noise -- if it
+does, the render's agreement says nothing about the real, diffracting hardware.
+
 Agreement within the noise is decided per cell, by the test ``vcsim regress`` uses
 (:func:`vcsim.metrics.cell_z_test`): z = (rendered - predicted) / sqrt(variance), with the
 variance estimated from the render's P independent passes (so z is Student-t with P - 1 degrees
@@ -48,6 +55,7 @@ from vcsim.projection import judged_cells
 from vcsim.regime import regime_flags
 from vcsim.render import DEFAULT_SAMPLES, ESTIMATORS, render_perceived
 from vcsim.render.scene import exposure
+from vcsim.report import with_diffraction
 from vcsim.solvers import solve, uncorrected_pattern
 from vcsim.solvers.chromatic import colour_target, projection_for
 
@@ -90,6 +98,32 @@ def convergence(pass_estimates: np.ndarray, predicted: np.ndarray, mask: np.ndar
                     "agreement_rms": math.sqrt(mse), "agreement_psnr_db": _db(mse),
                     "noise_rms": math.sqrt(noise), "noise_floor_psnr_db": _db(noise)})
     return out
+
+
+def diffraction_gap(wave: np.ndarray, predicted: np.ndarray, reference: np.ndarray, variance: np.ndarray,
+                    mask: np.ndarray, z_threshold: float) -> dict:
+    """How far the wave model's prediction is from the geometric one, against the render's noise.
+
+    Mitsuba and the prediction it is checked against are geometric; the display diffracts. For
+    one case: the wave prediction's metrics against the reference, ``gap_db`` = geometric PSNR
+    - wave PSNR (what diffraction costs the image), ``wave_vs_geometric_psnr_db`` (how different
+    the two predictions are), and that difference in the render's standard errors, ``z_rms`` and
+    ``resolved_fraction`` (cells beyond the Z-test's threshold): a photograph that diffracted
+    would differ from this geometric render by that much. ``meaningful``: the render's agreement
+    also vouches for the real (diffracting) hardware, i.e. the difference is within the noise
+    (``resolved_fraction`` below the Z-test's 0.2 % limit and ``|global_z|`` < 4).
+    """
+    z = (wave - predicted) / np.sqrt(np.maximum(variance, 1e-30))
+    cells = z[mask]
+    global_z = float(cells.sum() / math.sqrt(cells.size))
+    resolved = float(np.mean(np.abs(cells) > z_threshold))
+    wave_report = metrics.report(wave, reference, mask)
+    return {"wave": wave_report, "geometric_psnr_db": metrics.psnr_db(predicted, reference, mask),
+            "gap_db": metrics.psnr_db(predicted, reference, mask) - wave_report["psnr_db"],
+            "wave_vs_geometric_psnr_db": metrics.psnr_db(wave, predicted, mask),
+            "z_rms": float(np.sqrt(np.mean(cells ** 2))), "global_z": global_z, "resolved_fraction": resolved,
+            "meaningful": bool(resolved <= metrics.MAX_FAILING_FRACTION and abs(global_z) < metrics.GLOBAL_Z),
+            "cells": int(mask.sum())}
 
 
 def _contrasts(image: np.ndarray, mask: np.ndarray) -> dict:
@@ -188,14 +222,18 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
                                                                            cfg.lightfield_height):
         raise VcsimError("the model and the rendered hardware must share the panel and the light-field grid")
     target = colour_target(model, target)
-    P = projection_for(model)
-    P_conv = projection_for(conventional_config(model))
-    result = solve(P, target, bias=bias, progress=progress)
+    geometric = with_diffraction(model, "none")              # Mitsuba is geometric: so is the prediction
+    P, P_solve = projection_for(geometric), projection_for(model)
+    P_conv = projection_for(conventional_config(geometric))
+    waves = {False: projection_for(with_diffraction(model, "wave")),
+             True: projection_for(with_diffraction(conventional_config(geometric), "wave"))}
+    result = solve(P_solve, target, bias=bias, progress=progress)
     shown = uncorrected_pattern(target, cfg.mask.pixels_per_pinhole)
     cases = {"conventional": (shown, P_conv, True, target),
              "uncorrected": (shown, P, False, target),
              "prefiltered": (result.pattern, P, False, result.goal)}
     mask = judged_cells(P)
+    wave_mask = mask & judged_cells(waves[False])
     ppd = metrics.pixels_per_degree(cfg.pinhole_pitch_mm, cfg.eye.distance_mm)
     images, summary = {"target": target, "pattern": result.pattern}, {}
     for offset, (name, (pattern, operator, conventional, reference)) in enumerate(cases.items()):
@@ -204,6 +242,7 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
                                  film_px_per_cell=film_px_per_cell, variant=variant, progress=progress,
                                  holes_film=True)
         predicted = operator.apply(pattern).astype(np.float64)
+        wave = waves[conventional].apply(pattern).astype(np.float64)
         rendered = photo.perceived
         test = metrics.cell_z_test(rendered, predicted, photo.variance, mask, dof=photo.passes - 1,
                                    exact_tolerance=EXACT_TOLERANCE)
@@ -211,7 +250,8 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
         flip_rendered = metrics.flip_error_map(np.clip(rendered, 0, 1), reference, mask, ppd)
         flip_predicted = metrics.flip_error_map(np.clip(predicted, 0, 1), reference, mask, ppd)
         images.update({f"{name}_photo": photo.film, f"{name}_rendered": rendered, f"{name}_predicted": predicted,
-                       f"{name}_variance": photo.variance, f"{name}_z": test.z, f"{name}_flip": flip_rendered})
+                       f"{name}_variance": photo.variance, f"{name}_z": test.z, f"{name}_flip": flip_rendered,
+                       f"{name}_wave": wave})
         mse = float(np.mean((rendered[mask] - predicted[mask]) ** 2))
         noise = float(np.mean(photo.variance[mask]))
         summary[name] = {
@@ -231,6 +271,7 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
             "photo": {"source": "film" if estimator == "film" else "hole sampling",
                       "shape": list(photo.film.shape), "exposure": exposure(cfg, conventional)},
             "field": metrics.field_agreement(rendered, predicted, photo.variance, mask),
+            "diffraction": diffraction_gap(wave, predicted, reference, photo.variance, wave_mask, test.z_threshold),
             "render_seconds": photo.seconds,
         }
     summary.update({"cases": list(CASES), "config": cfg.name, "model": model.to_dict(), "hardware": cfg.to_dict(),

@@ -176,6 +176,51 @@ def case_panel(path: Path, name: str, run: dict) -> None:
     plt.close(fig)
 
 
+def diffraction_chart(path: Path, run: dict) -> None:
+    """Per case: the wave model's prediction and its difference from the geometric one, in the
+    render's standard errors (what a diffracting photograph would add to the z map)."""
+    plt = _plt()
+    m, images, judged = run["metrics"], run["images"], run["judged"]
+    names = _cases(m)
+    h, w = judged.shape
+    fig, axes = plt.subplots(len(names), 2, figsize=(9, (3.2 * min(1.2, max(0.45, h / w)) + 0.8) * len(names)),
+                             dpi=100, squeeze=False)
+    cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#d9d9d9")
+    for row, name in zip(axes, names):
+        d = m[name]["diffraction"]
+        row[0].imshow(_srgb(images[f"{name}_wave"]), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        _interior_box(row[0], judged)
+        row[0].set_title(f"{name}: wave-predicted,\nPSNR {_num(d['wave']['psnr_db'], '.2f')} dB "
+                         f"(geometric {_num(d['geometric_psnr_db'], '.2f')})", fontsize=9)
+        z = (images[f"{name}_wave"] - images[f"{name}_predicted"]) / np.sqrt(np.maximum(images[f"{name}_variance"],
+                                                                                       1e-30))
+        shown = row[1].imshow(np.where(judged, z, np.nan), cmap=cmap, vmin=-Z_MAP_LIMIT, vmax=Z_MAP_LIMIT,
+                              interpolation="nearest")
+        bar = fig.colorbar(shown, ax=row[1], extend="both", fraction=0.046, pad=0.02)
+        bar.set_label("render standard errors", fontsize=8)
+        bar.ax.tick_params(labelsize=7)
+        row[1].set_title(f"(wave - geometric) / sigma (render s.e.):\nRMS {d['z_rms']:.2f}, "
+                         f"{100 * d['resolved_fraction']:.1f}% beyond the Z-test", fontsize=9)
+        for ax in row:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.tight_layout()
+    fig.savefig(path, **PNG)
+    plt.close(fig)
+
+
+def _diffraction_table(m: dict) -> str:
+    rows = "".join(
+        f"<tr><td>{n}</td><td>{_num(d['geometric_psnr_db'], '.2f')}</td><td>{_num(d['wave']['psnr_db'], '.2f')}</td>"
+        f"<td>{_num(-d['gap_db'], '+.2f')}</td><td>{_num(d['wave_vs_geometric_psnr_db'], '.2f')}</td>"
+        f"<td>{d['z_rms']:.2f}</td><td>{100 * d['resolved_fraction']:.2f}%</td><td>{d['global_z']:+.1f}</td>"
+        f"<td>{'holds' if d['meaningful'] else '<span class=fail>does not carry over</span>'}</td></tr>"
+        for n in _cases(m) for d in [m[n]["diffraction"]])
+    return ("<table><tr><th>case</th><th>geometric PSNR dB</th><th>wave PSNR dB</th><th>diffraction costs dB</th>"
+            "<th>wave vs geometric PSNR dB</th><th>difference, RMS s.e.</th><th>cells beyond the Z-test</th>"
+            f"<th>global z</th><th>render agreement</th></tr>{rows}</table>")
+
+
 def convergence_chart(path: Path, m: dict) -> None:
     """Agreement (solid) and noise floor (dashed) RMS against samples, log-log, per case."""
     plt = _plt()
@@ -486,6 +531,15 @@ squared RMS contrast) shows what defocus removes and prefiltering restores: fine
 explain.</p>
 <img class=chart src="contrast.png" alt="Michelson, RMS and per-band contrast per case">
 {_band_table(m)}
+<h2>Diffraction</h2>
+<p class=note>Mitsuba traces rays, and the prediction above is geometric too: their agreement cannot test
+diffraction. The wave model (<code>optics.diffraction = "wave"</code>, scalar, the pinholes' Wigner distribution at
+{m['geometry']['wavelength_nm']:g} nm; Fresnel number {m['geometry']['fresnel_number']:.2f}, diffraction
+{m['geometry']['diffraction_to_view_ratio']:.2f} of a view) predicts the same display with diffracting holes. Where its
+prediction differs from the geometric one by more than the render's noise (the Z-test's limits: 0.2% of cells, global
+z within &plusmn;4), the render's agreement does not carry over to the real hardware.</p>
+{_diffraction_table(m)}
+<img class=chart src="diffraction.png" alt="wave-predicted images and their difference from the geometric ones">
 <h2>Convergence</h2>
 <img class=chart src="convergence.png" alt="agreement and noise floor against samples">
 <p class=note>The run's own independent passes, accumulated 1, 2, 4, &hellip; at a time: the RMS difference between
@@ -538,7 +592,8 @@ def write_report(folder: Path, cfg: DisplayConfig, run: dict) -> list[str]:
         written.append(f"{name}_panel.png")
     contrast_chart(folder / "contrast.png", m)
     convergence_chart(folder / "convergence.png", m)
-    written += ["contrast.png", "convergence.png", "report.html"]
+    diffraction_chart(folder / "diffraction.png", {**run, "metrics": m})
+    written += ["contrast.png", "convergence.png", "diffraction.png", "report.html"]
     files = sorted({p.name for p in folder.iterdir() if p.is_file()} | set(written) | {"metrics.json"})
     (folder / "report.html").write_text(html_report(cfg, m, [f for f in files if f != "report.html"]))
     return written

@@ -1,0 +1,159 @@
+"""The wave model of the pinholes (``optics.diffraction = "wave"``): its kernel and its operator's contract.
+
+The accuracy against an independent brute-force scalar-diffraction simulation is in
+``tests/test_wave_accuracy.py``; here: the closed forms against SciPy and numerical integration,
+and the operator's contract (white level, adjoint, lambda -> 0, Kronecker terms = explicit matrix).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import scipy.integrate
+
+from vcsim import projection
+from vcsim.config import Optics, load_config
+from vcsim.diffraction import _sinc2_potential_exact, sinc2_potential, strip_widths
+from vcsim.errors import VcsimError
+from vcsim.projection import LightFieldProjection, Quadrature, interior_cells
+
+CROP = ["panel.width_px=120", "panel.height_px=100"]
+
+
+def wave(cfg, nm: float | None = None):
+    """``cfg`` with the wave model, at ``nm`` (any value: the thin-lens path never checks it)."""
+    eye = cfg.eye if nm is None else dataclasses.replace(cfg.eye, wavelength_nm=nm)
+    return dataclasses.replace(cfg, optics=Optics("wave"), eye=eye)
+
+
+def test_potential_table_matches_scipy_and_its_asymptote():
+    z = np.concatenate([np.linspace(0, 5, 5001), np.geomspace(5, 1e6, 4000), -np.geomspace(1e-6, 300, 500)])
+    np.testing.assert_allclose(sinc2_potential(z), _sinc2_potential_exact(z), rtol=0, atol=3e-8)
+
+
+def test_potential_is_the_second_antiderivative_of_the_unit_sinc2_kernel():
+    """Psi'' = (1 - cos z) / (pi z^2), Psi(0) = Psi'(0) = 0, by quadrature (not by the formula)."""
+    kernel = lambda t: (1 - math.cos(t)) / (math.pi * t * t) if t else 1 / (2 * math.pi)  # noqa: E731
+    for z in (0.3, 2.0, 7.5, 40.0):
+        first = lambda u: scipy.integrate.quad(kernel, 0, u, limit=400)[0]  # noqa: E731
+        second = scipy.integrate.quad(first, 0, z, limit=400)[0]
+        assert abs(second - float(_sinc2_potential_exact(z))) < 1e-7 * max(1.0, z)
+
+
+def test_strip_kernels_sum_to_the_holes_fraunhofer_pattern():
+    """Integrated over the whole hole the strips' kernels are sinc^2(s theta / lambda) (per unit x)."""
+    s, k = 0.075, 2 * math.pi / 555e-6
+    theta = np.linspace(-0.05, 0.05, 2000)                                  # (not 0: 1 - cos cancels there)
+    edges = np.linspace(-s / 2, s / 2, 9)
+    total = 0.0
+    for (w0, w1), lo, hi in zip(strip_widths(edges, s), edges[:-1], edges[1:]):
+        unit = lambda b: b * (1 - np.cos(b * theta)) / (math.pi * (b * theta) ** 2) if b else 0 * theta  # noqa: E731
+        total = total + (hi - lo) * (w0 * unit(k * w0) - w1 * unit(k * w1)) / (w0 - w1)
+    fraunhofer = s * s / 555e-6 * np.sinc(s * theta / 555e-6) ** 2       # |FT rect|^2 / lambda: mass s
+    np.testing.assert_allclose(total, fraunhofer, rtol=1e-9, atol=1e-9 * fraunhofer.max())
+
+
+def test_strip_weight_is_the_wigner_double_integral():
+    """The weight of a hole piece [a, b] for a pixel [X0, X1], by brute-force quadrature of the
+    hole's Wigner distribution sin(kappa t w(x)) / (pi t), averaged over the strip as the model does."""
+    s, kappa = 0.075, 3000.0
+    edges = np.linspace(-s / 2, s / 2, 5)
+    (w0, w1), lo, hi = strip_widths(edges, s)[1], edges[1], edges[2]            # the strip -s/4 .. 0
+    a, b, X0, X1 = lo + 0.004, hi - 0.002, -0.03, 0.012
+
+    def phi(t):
+        out = sinc2_potential(kappa * w0 * t) - (sinc2_potential(kappa * w1 * t) if w1 else 0.0)
+        return out / (kappa * (w0 - w1))
+    model = phi(X1 - a) - phi(X1 - b) - phi(X0 - a) + phi(X0 - b)
+
+    xs = np.linspace(lo, hi, 401)                                               # strip positions x'
+    w = s - 2 * np.abs(xs)
+    x = np.linspace(a, b, 301)[:, None, None]
+    X = np.linspace(X0, X1, 3001)[None, :, None]
+    t = X - x
+    t = np.where(t == 0, 1e-12, t)
+    density = np.trapezoid(np.sin(kappa * t * w) / (math.pi * t), xs, axis=2) / (hi - lo)
+    brute = np.trapezoid(np.trapezoid(density, X[0, :, 0], axis=1), x[:, 0, 0])
+    assert abs(model - brute) < 2e-4 * (b - a)
+
+
+@pytest.mark.parametrize("overrides", [[], ["spacer.index=1.49"], ["eye.offset_x_mm=3", "eye.offset_y_mm=-2"],
+                                       ["panel.fill_factor=0.6"]])
+def test_white_level_and_adjoint(overrides):
+    cfg = wave(load_config("ipod-touch4", CROP + overrides))
+    P = LightFieldProjection(cfg, dtype=np.float64)
+    white = P.apply(np.ones(P.pattern_shape))
+    inside = P.interior()
+    assert inside.sum() >= 9
+    if cfg.panel.fill_factor == 1:
+        np.testing.assert_allclose(white[inside], 1.0, atol=1e-12)
+    else:             # emitting gaps: 1 on average (the hole's centre passes the pixel grid's fundamental)
+        assert abs(white[inside].mean() - 1.0) < 0.02
+    rng = np.random.default_rng(3)
+    x, y = rng.random(P.pattern_shape + (2,)), rng.random(P.perceived_shape + (2,))
+    lhs, rhs = np.sum(P.apply(x) * y), np.sum(x * P.adjoint(y))
+    assert abs(lhs - rhs) <= 1e-12 * abs(lhs)
+
+
+def test_kronecker_terms_equal_the_explicit_matrix():
+    P = LightFieldProjection(wave(load_config("ipod-touch4", CROP)), dtype=np.float64)
+    A = P.sparse()
+    x = np.random.default_rng(4).random(P.pattern_shape)
+    np.testing.assert_allclose(P.apply(x).ravel(), A @ x.ravel(), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(P.column_sums().ravel(), np.asarray(A.sum(axis=0)).ravel(), rtol=1e-12, atol=1e-14)
+
+
+def test_short_wavelengths_give_the_geometric_operator():
+    """lambda -> 0: the wave weights tend to the geometric ones, linearly in lambda."""
+    cfg = load_config("ipod-touch4", CROP)
+    G = LightFieldProjection(cfg, dtype=np.float64).sparse()
+    scale = abs(G).max()
+    misses = [abs(LightFieldProjection(wave(cfg, nm), dtype=np.float64).sparse() - G).max() / scale
+              for nm in (555.0, 5.0, 0.05)]
+    assert misses[0] > 0.1                                          # diffraction matters at 555 nm ...
+    assert misses[1] < misses[0] / 50 and misses[2] < misses[1] / 50  # ... and vanishes like lambda
+    assert misses[2] < 1e-4
+
+
+def test_aberrated_eye_is_assembled_explicitly_with_the_same_contract(monkeypatch):
+    cfg = load_config("ipod-touch4", CROP + ['eye.model="zernike"', "eye.zernike_um=[0,0,0,0,0,0,0,0.4]"])
+    P = LightFieldProjection(wave(cfg), dtype=np.float64)
+    assert P._terms is None                                         # coma couples x and y
+    np.testing.assert_allclose(P.apply(np.ones(P.pattern_shape))[P.interior()], 1.0, atol=1e-12)
+    rng = np.random.default_rng(5)
+    x, y = rng.random(P.pattern_shape), rng.random(P.perceived_shape)
+    assert abs(np.sum(P.apply(x) * y) - np.sum(x * P.adjoint(y))) <= 1e-12 * np.sum(P.apply(x) * y)
+    # and its short-wavelength limit (the eye refuses such a wavelength: shorten the wave's own)
+    G = LightFieldProjection(cfg, dtype=np.float64).sparse()
+    of = projection._Wave.of.__func__
+    monkeypatch.setattr(projection._Wave, "of", classmethod(
+        lambda cls, c, q: dataclasses.replace(of(cls, c, q), k=of(cls, c, q).k * 1e4)))
+    short = LightFieldProjection(wave(cfg), dtype=np.float64).sparse()
+    assert abs(short - G).max() < 1e-4 * abs(G).max()
+
+
+def test_more_strips_converge():
+    cfg = wave(load_config("ipod-touch4", CROP))
+    x = np.random.default_rng(6).random(cfg.panel.height_px * cfg.panel.width_px).reshape(100, 120)
+    seen = {n: LightFieldProjection(cfg, Quadrature(diffraction_strips=n), dtype=np.float64).apply(x)
+            for n in (2, 4, 8, 16)}
+    inside = interior_cells(cfg)
+    step = [np.sqrt(np.mean((seen[a] - seen[b])[inside] ** 2)) for a, b in ((2, 4), (4, 8), (8, 16))]
+    assert step[1] < step[0] / 1.5 and step[2] < step[1] / 1.5
+    assert step[1] < 2e-3 and step[2] < 5e-4        # the default 4 strips: within 0.15 % of 16 (of white)
+
+
+def test_odd_strips_are_refused():
+    with pytest.raises(VcsimError, match="even number of hole strips"):
+        LightFieldProjection(wave(load_config("ipod-touch4", CROP)), Quadrature(diffraction_strips=3))
+
+
+def test_geometric_default_is_untouched():
+    cfg = load_config("ipod-touch4", CROP)
+    assert cfg.optics == Optics() and "optics" not in cfg.to_dict()
+    assert LightFieldProjection(cfg).wave is None
+    again = load_config("ipod-touch4", CROP + ["optics.diffraction=wave"])
+    assert again.optics.diffraction == "wave" and again.to_dict()["optics"] == {"diffraction": "wave"}
