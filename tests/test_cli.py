@@ -136,6 +136,8 @@ def test_bench_solve_prints_side_by_side_rows(capsys):
 
 def test_bench_operator_prints_medians_and_ratios(capsys):
     code, out, _ = run(capsys, "bench", "operator", "ipod-touch4", *SMALL, "--repeats", "1", "--json")
-    (row,) = json.loads(out)
+    row, wave = json.loads(out)
     assert code == 0
-    assert row["nnz"] == LightFieldProjection(load_config("ipod-touch4", SMALL[1::2])).matrix.nnz
+    assert row["stored"] == LightFieldProjection(load_config("ipod-touch4", SMALL[1::2])).matrix.nnz
+    assert (row["optics"], wave["optics"]) == ("none", "wave") and "scipy_apply_s" not in wave
+    assert wave["build_vs_geometric"] == wave["build_s"] / row["build_s"]

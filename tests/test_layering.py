@@ -19,7 +19,7 @@ LAYERS = [
     {"imageio"},                                   # EXR / PNG
     {"eyes"},                                      # eye models (thin lens, Zernike, schematic), PSFs
     {"config"},                                    # the display + eye description
-    {"optics", "targets"},                         # thin-lens optics, built-in targets
+    {"optics", "targets", "diffraction"},          # thin-lens optics, built-in targets, the holes' diffraction
     {"projection", "raysampled", "regime"},        # the analytic operator, the seed's, the regime flags
     {"solvers"},                                   # Eq. 7.4 and the comparison methods
     {"metrics"},                                   # contrast, PSNR, SSIM, FLIP

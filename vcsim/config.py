@@ -447,6 +447,19 @@ def validate(cfg: DisplayConfig) -> None:
     _require(e.pupil_mm > 0, f"eye.pupil_mm must be > 0 (got {e.pupil_mm})")
     _require(e.distance_mm > 0, f"eye.distance_mm must be > 0 (got {e.distance_mm})")
     _require(e.focus_mm > 0 or e.model == "schematic", f"eye.focus_mm must be > 0 (got {e.focus_mm})")
+    o = cfg.optics
+    _require(o.diffraction in DIFFRACTION_MODELS,
+             f"optics.diffraction must be one of {', '.join(DIFFRACTION_MODELS)} (got {o.diffraction!r})")
+    if o.diffraction == "wave":
+        _require(m.pinhole_shape == "square", "optics.diffraction = 'wave' needs square pinholes "
+                 f"(mask.pinhole_shape = {m.pinhole_shape!r}): a round hole's diffraction does not separate per axis")
+        longest = max((*p.primaries_nm, e.wavelength_nm) if e.chromatic else (e.wavelength_nm,))
+        angle = longest * 1e-6 / m.pinhole_size_mm
+        size = "smaller than a wavelength" if angle > 1 else f"{1 / angle:.3g} wavelengths"
+        _require(angle <= MAX_DIFFRACTION_ANGLE,
+                 f"mask.pinhole_size_mm = {m.pinhole_size_mm:g} mm is {size} ({longest:g} nm): "
+                 f"its diffraction (lambda/s = {angle:.3g} rad) is beyond the paraxial wave model "
+                 f"(at most {MAX_DIFFRACTION_ANGLE:g} rad, a hole of {longest * 1e-6 / MAX_DIFFRACTION_ANGLE:.3g} mm)")
     for where, value in (("panel.pitch_mm", p.pitch_mm), ("mask.pinhole_size_mm", m.pinhole_size_mm),
                          ("spacer.gap_mm", s.gap_mm), ("eye.pupil_mm", e.pupil_mm),
                          ("eye.distance_mm", e.distance_mm), ("eye.focus_mm", abs(e.focus_mm))):
@@ -472,18 +485,6 @@ def validate(cfg: DisplayConfig) -> None:
         _require(not e.surface, f"eye.surface applies to the schematic model, not {e.model!r}")
     _require(s.index <= MAX_INDEX, f"spacer.index = {s.index} is not a transparent solid's: visible-light "
              f"refractive indices stay below {MAX_INDEX:g}")
-    o = cfg.optics
-    _require(o.diffraction in DIFFRACTION_MODELS,
-             f"optics.diffraction must be one of {', '.join(DIFFRACTION_MODELS)} (got {o.diffraction!r})")
-    if o.diffraction == "wave":
-        _require(m.pinhole_shape == "square", "optics.diffraction = 'wave' needs square pinholes "
-                 f"(mask.pinhole_shape = {m.pinhole_shape!r}): a round hole's diffraction does not separate per axis")
-        longest = max((*p.primaries_nm, e.wavelength_nm) if e.chromatic else (e.wavelength_nm,))
-        angle = longest * 1e-6 / m.pinhole_size_mm
-        _require(angle <= MAX_DIFFRACTION_ANGLE,
-                 f"mask.pinhole_size_mm = {m.pinhole_size_mm:g} mm is {1 / angle:.3g} wavelengths ({longest:g} nm): "
-                 f"its diffraction (lambda/s = {angle:.3g} rad) is beyond the paraxial wave model "
-                 f"(at most {MAX_DIFFRACTION_ANGLE:g} rad, a hole of {longest * 1e-6 / MAX_DIFFRACTION_ANGLE:.3g} mm)")
 
 
 # ---- loading ---------------------------------------------------------------------------

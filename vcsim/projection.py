@@ -814,6 +814,13 @@ class LightFieldProjection:
         return self._matrix
 
     @property
+    def stored_values(self) -> int:
+        """Values the operator holds: the matrix's non-zeros, or its Kronecker factors' (wave model)."""
+        if self._terms is not None:
+            return int(self._terms.ay.nnz + self._terms.ax.nnz)
+        return int(self._matrix.nnz)
+
+    @property
     def dtype(self):
         return (self._terms.ay if self._matrix is None else self._matrix).dtype
 

@@ -26,6 +26,7 @@ FIGURES = {
     "chromatic": "vcsim.figures.chromatic",
     "zernike-terms": "vcsim.figures.zernike_terms",
     "astigmatism-range": "vcsim.figures.astigmatism_range",
+    "diffraction": "vcsim.figures.diffraction",
 }
 FIGURE_OUTPUTS = ("png", "csv", "json")     # each figure writes NAME.png, NAME.csv, NAME.json
 
