@@ -373,3 +373,33 @@ def test_cell_z_test_is_regress_compare_and_handles_estimated_and_zero_variance(
     assert metrics.cell_z_test(exact, reference, dark, exact_tolerance=1e-6).z[0, 0] == 0
     off = metrics.cell_z_test(test, reference, dark, exact_tolerance=1e-9)    # every pass missed: no estimate
     assert np.isnan(off.z[0, 0]) and np.isnan(off.p_values[0, 0]) and (off.untested, off.cells) == (1, 767)
+
+
+def test_diffraction_gap_counts_the_difference_in_render_standard_errors():
+    from vcsim.validate import diffraction_gap
+    rng = np.random.default_rng(8)
+    predicted = 0.2 + 0.6 * rng.random((20, 30))
+    variance = np.full(predicted.shape, 1e-4)
+    variance[0, 0] = 0.0                                        # a cell every ray saw alike: not tested
+    mask = np.ones(predicted.shape, bool)
+    same = diffraction_gap(predicted.copy(), predicted, predicted, variance, mask, 4.0)
+    assert same["meaningful"] and same["z_rms"] == 0.0 and same["tested"] == mask.sum() - 1
+    off = predicted + 5 * np.sqrt(1e-4) * np.sign(rng.standard_normal(predicted.shape))
+    far = diffraction_gap(off, predicted, predicted, variance, mask, 4.0)
+    assert not far["meaningful"] and abs(far["z_rms"] - 5.0) < 1e-9 and far["resolved_fraction"] == 1.0
+    assert far["gap_db"] > 0 and math.isfinite(far["wave_vs_geometric_psnr_db"])
+
+
+def test_validate_reports_the_wave_model_beside_the_geometric_render(right):
+    """The acrylic iPod crop: the geometric render agrees with the geometric prediction, and the
+    wave model's prediction is there beside it, costing the prefiltered image and not the others."""
+    folder, cfg, run, m, _ = right
+    for case in CASES:
+        d = m[case]["diffraction"]
+        assert (folder / f"{case}_wave.exr").exists()
+        assert d["gap_db"] == pytest.approx(d["geometric_psnr_db"] - d["wave"]["psnr_db"])
+    assert m["conventional"]["diffraction"]["z_rms"] < 0.01            # no mask, nothing to diffract
+    assert m["prefiltered"]["diffraction"]["gap_db"] > 0.3             # the views blur into each other
+    assert m["prefiltered"]["diffraction"]["z_rms"] > m["uncorrected"]["diffraction"]["z_rms"]
+    html = (folder / "report.html").read_text()
+    assert "diffraction.png" in html and (folder / "diffraction.png").exists()

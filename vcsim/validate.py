@@ -109,21 +109,23 @@ def diffraction_gap(wave: np.ndarray, predicted: np.ndarray, reference: np.ndarr
     - wave PSNR (what diffraction costs the image), ``wave_vs_geometric_psnr_db`` (how different
     the two predictions are), and that difference in the render's standard errors, ``z_rms`` and
     ``resolved_fraction`` (cells beyond the Z-test's threshold): a photograph that diffracted
-    would differ from this geometric render by that much. ``meaningful``: the render's agreement
+    would differ from this geometric render by that much (over the cells with a non-zero variance,
+    ``tested``). ``meaningful``: the render's agreement
     also vouches for the real (diffracting) hardware, i.e. the difference is within the noise
     (``resolved_fraction`` below the Z-test's 0.2 % limit and ``|global_z|`` < 4).
     """
-    z = (wave - predicted) / np.sqrt(np.maximum(variance, 1e-30))
-    cells = z[mask]
-    global_z = float(cells.sum() / math.sqrt(cells.size))
-    resolved = float(np.mean(np.abs(cells) > z_threshold))
+    tested = mask & (variance > 0)            # a cell every ray saw alike has no noise to measure against
+    cells = (wave - predicted)[tested] / np.sqrt(variance[tested])
+    global_z = float(cells.sum() / math.sqrt(max(cells.size, 1)))
+    resolved = float(np.mean(np.abs(cells) > z_threshold)) if cells.size else 0.0
     wave_report = metrics.report(wave, reference, mask)
     return {"wave": wave_report, "geometric_psnr_db": metrics.psnr_db(predicted, reference, mask),
             "gap_db": metrics.psnr_db(predicted, reference, mask) - wave_report["psnr_db"],
             "wave_vs_geometric_psnr_db": metrics.psnr_db(wave, predicted, mask),
-            "z_rms": float(np.sqrt(np.mean(cells ** 2))), "global_z": global_z, "resolved_fraction": resolved,
+            "z_rms": float(np.sqrt(np.mean(cells ** 2))) if cells.size else 0.0, "global_z": global_z,
+            "resolved_fraction": resolved,
             "meaningful": bool(resolved <= metrics.MAX_FAILING_FRACTION and abs(global_z) < metrics.GLOBAL_Z),
-            "cells": int(mask.sum())}
+            "cells": int(mask.sum()), "tested": int(tested.sum())}
 
 
 def _contrasts(image: np.ndarray, mask: np.ndarray) -> dict:
