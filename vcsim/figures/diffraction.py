@@ -121,6 +121,10 @@ def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict
         flags.append(f"at the seed's 75 um a geometric prefilter loses {seed['lost_db']:.1f} dB to diffraction; "
                      f"a wave-aware one wins back {seed['won_back_db']:.1f} dB")
     return {"name": NAME, "config": base.name, "target": TARGET, "wavelength_nm": base.eye.wavelength_nm,
+            "quick": quick, "seed": {"pinhole_um": SEED_PINHOLE_UM, "claim": "75 um pinholes 'optimize light "
+                                     "throughput and avoid diffraction' (ch. 7); diffraction never measured"},
+            "ours": {"best_pinhole_um": best["pinhole_um"], "lost_db_at_75um": seed["lost_db"],
+                     "won_back_db_at_75um": seed["won_back_db"]},
             "points": points, "best_pinhole_um": best["pinhole_um"],
             "best_psnr_db_wave_aware": best["psnr_db_wave_aware"],
             "largest_within_0_5_db_um": near["pinhole_um"], "largest_within_0_5_db_throughput": near["throughput"],
