@@ -893,6 +893,30 @@ def interior_cells(cfg: DisplayConfig, quadrature: Quadrature | None = None) -> 
     return ok_y[:, None] & ok_x[None, :]
 
 
+def row_operator(cfg: DisplayConfig, quadrature: Quadrature | None = None) -> sp.csr_matrix:
+    """The 1-D operator of one display row, for a square pupil (side ``eye.pupil_mm``): (w, W_px).
+
+    With square holes and a square pupil the light field separates exactly, P = P_y (x) P_x, and
+    this is P_x: the x table of :class:`LightFieldProjection` (same quadrature, same wave model)
+    with every pupil column weighted alike, normalised so an all-ones row gives 1 in the interior.
+    A thin-lens eye only (a wavefront couples the axes). Cheap: the tests compare it with a
+    brute-force 1-D diffraction simulation of a whole display row.
+    """
+    if cfg.eye.model != "thin-lens" or cfg.mask.pinhole_shape != "square":
+        raise VcsimError("the row operator is the separable case: a thin-lens eye and square pinholes")
+    quad = quadrature or Quadrature()
+    s = cfg.mask.pinhole_size_mm
+    table = _axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, np.array([-s / 2, s / 2]),
+                        wave=_Wave.of(cfg, quad))
+    weight = (cfg.eye.pupil_mm / quad.pupil_cells) / (cfg.eye.pupil_mm * s * math.sqrt(cfg.panel.fill_factor))
+    keep = table.valid.ravel()
+    values = table.length.reshape(table.valid.size, -1).sum(axis=1)[keep] * weight
+    out = sp.csr_matrix((values, (table.cell.ravel()[keep], table.pixel.ravel()[keep])),
+                        shape=(cfg.lightfield_width, cfg.panel.width_px))
+    out.sum_duplicates()
+    return out
+
+
 MIN_JUDGED_CELLS = 3   # SSIM's smallest window
 
 
