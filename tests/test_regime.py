@@ -114,3 +114,10 @@ def test_solve_json_carries_the_flags(tmp_path, capsys):
     assert code == 0
     report = json.loads(capsys.readouterr().out)
     assert report["flags"][0].startswith("ill-conditioned: 0.83 views in pupil")
+
+
+def test_the_diffraction_flag_says_whether_the_wave_model_is_on():
+    (geometric,) = regime_flags(load_config("ipod-touch4"))
+    (wave,) = regime_flags(load_config("ipod-touch4", ["optics.diffraction=wave"]))
+    assert "over-states the angular selectivity" in geometric and "optics.diffraction = wave models it" in geometric
+    assert wave.startswith(DIFFRACTION) and "modelled by the wave optics" in wave

@@ -66,7 +66,10 @@ def regime_flags(cfg: DisplayConfig) -> list[str]:
         flags.append(f"diffraction blurs views: a {1e3 * cfg.mask.pinhole_size_mm:.0f} um hole spreads "
                      f"{d['wavelength_nm']:.0f} nm light over {d['diffraction_angle_mrad']:.1f} mrad, "
                      f"{d['diffraction_to_view_ratio']:.2f} of a view's {d['view_angle_mrad']:.1f} mrad (Fresnel "
-                     f"number {d['fresnel_number']:.2f}); the geometric model over-states the angular selectivity")
+                     f"number {d['fresnel_number']:.2f}); "
+                     + ("modelled by the wave optics (optics.diffraction = wave)" if cfg.optics.diffraction == "wave"
+                        else "the geometric model over-states the angular selectivity "
+                             "(optics.diffraction = wave models it)"))
     return flags
 
 
