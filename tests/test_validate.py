@@ -380,13 +380,14 @@ def test_diffraction_gap_counts_the_difference_in_render_standard_errors():
     rng = np.random.default_rng(8)
     predicted = 0.2 + 0.6 * rng.random((20, 30))
     variance = np.full(predicted.shape, 1e-4)
-    variance[0, 0] = 0.0                                        # a cell every ray saw alike: not tested
+    variance[0, 0] = 0.0          # a cell every ray saw alike: z = 0 if equal, else not tested (the Z-test's rule)
     mask = np.ones(predicted.shape, bool)
-    same = diffraction_gap(predicted.copy(), predicted, predicted, variance, mask, 4.0)
-    assert same["meaningful"] and same["z_rms"] == 0.0 and same["tested"] == mask.sum() - 1
+    same, z = diffraction_gap(predicted.copy(), predicted, predicted, variance, mask, None)
+    assert same["meaningful"] and same["z_rms"] == 0.0 and same["tested"] == mask.sum() and np.all(z == 0)
     off = predicted + 5 * np.sqrt(1e-4) * np.sign(rng.standard_normal(predicted.shape))
-    far = diffraction_gap(off, predicted, predicted, variance, mask, 4.0)
+    far, z = diffraction_gap(off, predicted, predicted, variance, mask, None)   # Sidak over 599 cells: |z| > 4.3
     assert not far["meaningful"] and abs(far["z_rms"] - 5.0) < 1e-9 and far["resolved_fraction"] == 1.0
+    assert far["tested"] == mask.sum() - 1 and np.isnan(z[0, 0])
     assert far["gap_db"] > 0 and math.isfinite(far["wave_vs_geometric_psnr_db"])
 
 

@@ -101,31 +101,29 @@ def convergence(pass_estimates: np.ndarray, predicted: np.ndarray, mask: np.ndar
 
 
 def diffraction_gap(wave: np.ndarray, predicted: np.ndarray, reference: np.ndarray, variance: np.ndarray,
-                    mask: np.ndarray, z_threshold: float) -> dict:
+                    mask: np.ndarray, dof: int | None) -> tuple[dict, np.ndarray]:
     """How far the wave model's prediction is from the geometric one, against the render's noise.
 
     Mitsuba and the prediction it is checked against are geometric; the display diffracts. For
     one case: the wave prediction's metrics against the reference, ``gap_db`` = geometric PSNR
     - wave PSNR (what diffraction costs the image), ``wave_vs_geometric_psnr_db`` (how different
-    the two predictions are), and that difference in the render's standard errors, ``z_rms`` and
-    ``resolved_fraction`` (cells beyond the Z-test's threshold): a photograph that diffracted
-    would differ from this geometric render by that much (over the cells with a non-zero variance,
-    ``tested``). ``meaningful``: the render's agreement
-    also vouches for the real (diffracting) hardware, i.e. the difference is within the noise
-    (``resolved_fraction`` below the Z-test's 0.2 % limit and ``|global_z|`` < 4).
+    the two predictions are), and that difference put to the render's own Z-test
+    (:func:`vcsim.metrics.cell_z_test`, the variance and ``dof`` of the render): ``z_rms``,
+    ``resolved_fraction`` (cells beyond the Sidak threshold) and ``global_z`` -- a photograph
+    that diffracted would differ from this geometric render by that much. ``meaningful``: the
+    test passes, so the render's agreement also vouches for the real (diffracting) hardware.
+    Returns the report and the per-cell z map (NaN outside the tested cells).
     """
-    tested = mask & (variance > 0)            # a cell every ray saw alike has no noise to measure against
-    cells = (wave - predicted)[tested] / np.sqrt(variance[tested])
-    global_z = float(cells.sum() / math.sqrt(max(cells.size, 1)))
-    resolved = float(np.mean(np.abs(cells) > z_threshold)) if cells.size else 0.0
+    test = metrics.cell_z_test(wave, predicted, variance, mask, dof=dof, exact_tolerance=EXACT_TOLERANCE)
+    z = test.z[~np.isnan(test.z)]
     wave_report = metrics.report(wave, reference, mask)
-    return {"wave": wave_report, "geometric_psnr_db": metrics.psnr_db(predicted, reference, mask),
-            "gap_db": metrics.psnr_db(predicted, reference, mask) - wave_report["psnr_db"],
-            "wave_vs_geometric_psnr_db": metrics.psnr_db(wave, predicted, mask),
-            "z_rms": float(np.sqrt(np.mean(cells ** 2))) if cells.size else 0.0, "global_z": global_z,
-            "resolved_fraction": resolved,
-            "meaningful": bool(resolved <= metrics.MAX_FAILING_FRACTION and abs(global_z) < metrics.GLOBAL_Z),
-            "cells": int(mask.sum()), "tested": int(tested.sum())}
+    geometric_psnr = metrics.psnr_db(predicted, reference, mask)
+    return ({"wave": wave_report, "geometric_psnr_db": geometric_psnr,
+             "gap_db": geometric_psnr - wave_report["psnr_db"],
+             "wave_vs_geometric_psnr_db": metrics.psnr_db(wave, predicted, mask),
+             "z_rms": float(np.sqrt(np.mean(z ** 2))), "global_z": test.global_z,
+             "resolved_fraction": test.failing_fraction, "meaningful": test.passed,
+             "cells": int(mask.sum()), "tested": test.cells}, test.z)
 
 
 def _contrasts(image: np.ndarray, mask: np.ndarray) -> dict:
@@ -251,9 +249,10 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
         tested = mask & ~np.isnan(test.z)
         flip_rendered = metrics.flip_error_map(np.clip(rendered, 0, 1), reference, mask, ppd)
         flip_predicted = metrics.flip_error_map(np.clip(predicted, 0, 1), reference, mask, ppd)
+        diffraction, wave_z = diffraction_gap(wave, predicted, reference, photo.variance, wave_mask, photo.passes - 1)
         images.update({f"{name}_photo": photo.film, f"{name}_rendered": rendered, f"{name}_predicted": predicted,
                        f"{name}_variance": photo.variance, f"{name}_z": test.z, f"{name}_flip": flip_rendered,
-                       f"{name}_wave": wave})
+                       f"{name}_wave": wave, f"{name}_wave_z": wave_z})
         mse = float(np.mean((rendered[mask] - predicted[mask]) ** 2))
         noise = float(np.mean(photo.variance[mask]))
         summary[name] = {
@@ -273,7 +272,7 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
             "photo": {"source": "film" if estimator == "film" else "hole sampling",
                       "shape": list(photo.film.shape), "exposure": exposure(cfg, conventional)},
             "field": metrics.field_agreement(rendered, predicted, photo.variance, mask),
-            "diffraction": diffraction_gap(wave, predicted, reference, photo.variance, wave_mask, test.z_threshold),
+            "diffraction": diffraction,
             "render_seconds": photo.seconds,
         }
     summary.update({"cases": list(CASES), "config": cfg.name, "model": model.to_dict(), "hardware": cfg.to_dict(),

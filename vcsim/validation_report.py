@@ -192,10 +192,8 @@ def diffraction_chart(path: Path, run: dict) -> None:
         _interior_box(row[0], judged)
         row[0].set_title(f"{name}: wave-predicted,\nPSNR {_num(d['wave']['psnr_db'], '.2f')} dB "
                          f"(geometric {_num(d['geometric_psnr_db'], '.2f')})", fontsize=9)
-        variance = images[f"{name}_variance"]
-        z = np.where(judged & (variance > 0), images[f"{name}_wave"] - images[f"{name}_predicted"], np.nan)
-        z /= np.sqrt(np.where(variance > 0, variance, 1.0))
-        shown = row[1].imshow(z, cmap=cmap, vmin=-Z_MAP_LIMIT, vmax=Z_MAP_LIMIT,
+        shown = row[1].imshow(np.ma.masked_invalid(images[f"{name}_wave_z"]), cmap=cmap, vmin=-Z_MAP_LIMIT,
+                              vmax=Z_MAP_LIMIT,
                               interpolation="nearest")
         bar = fig.colorbar(shown, ax=row[1], extend="both", fraction=0.046, pad=0.02)
         bar.set_label("render standard errors", fontsize=8)
