@@ -13,16 +13,17 @@ to the geometric ray from u through x: ``W(x, theta) = W_rect(x, theta - theta_u
 ``W_rect(x, theta) = sin(k theta w(x)) / (pi theta)`` per unit x, ``w(x) = s - 2|x|`` (normalised to
 unit mass in theta). Free space and a thin lens move a Wigner distribution along rays exactly
 (paraxially), so a geometric eye sees a light field in which each ray (x, theta) carries the
-radiance of the panel point it lands on *blurred* by that kernel. In the landing coordinate on the
-panel the kernel is ``b sin(b t w / s ...)``; integrated over a strip of the hole,
-``s_0 >= |x| >= s_1`` (widths ``w_0 = s - 2 s_0 > w_1``), it becomes a difference of two sinc^2
-kernels, and integrated over the whole hole the hole's Fraunhofer pattern ``sinc^2(s theta /
-lambda)`` (the position in the hole and the diffraction are then independent). The perceived
-weight of a pixel is thus the geometric one with the indicator "the ray lands in the pixel"
-replaced by the pixel's emitting interval convolved with that kernel; for a ray's hole interval
-[A, B] and a pixel's interval [X0, X1] (both in hole coordinates) it is a second difference of
-the kernel's second antiderivative, :func:`strip_weight`, which tends to the interval overlap
-``|[A, B] ∩ [X0, X1]|`` as lambda -> 0.
+radiance of the panel point it lands on *blurred* by that kernel (in the landing coordinate on the
+panel its scale is ``k cos^3(theta) / (dL/dt)``: direction sines per unit landing). Integrated
+over a strip of the hole, ``s_0 <= |x| <= s_1`` (chord widths ``w_0 = s - 2 s_0 > w_1 = s - 2
+s_1``), it becomes a difference of two sinc^2 kernels (:func:`strip_widths`), and integrated over
+the whole hole the hole's Fraunhofer pattern ``sinc^2(s theta / lambda)`` (the position in the
+hole and the diffraction are then independent). The perceived weight of a pixel is thus the
+geometric one with the indicator "the ray lands in the pixel" replaced by the pixel's emitting
+interval convolved with that kernel; for a ray's hole interval [A, B] and a pixel's interval
+[X0, X1] (both in hole coordinates) it is a second difference of the kernel's second
+antiderivative (:func:`sinc2_potential`; :func:`vcsim.projection._wave_overlaps`), which tends
+to the interval overlap ``|[A, B] ∩ [X0, X1]|`` as lambda -> 0.
 
 Conservation: the kernel has unit mass, so a uniform panel gives a uniform light field: light a
 pixel diffracts outside the pupil is lost, but just as much diffracts in from pixels whose

@@ -481,19 +481,22 @@ def _wave_overlaps(shift, land0, land1, slope, gap: float, index: float, hole_x,
 
     def potential(i: int, w: float) -> np.ndarray:                        # Psi(kappa w (X - e_i))
         if (i, w) not in cache:
-            cache[(i, w)] = sinc2_potential(scale * w * (edge - wave.edges[i]))
+            cache[(i, w)] = sinc2_potential(scale * w * (edge - wave.edges[i])) if w > 0 else 0.0
         return cache[(i, w)]
+
+    def strip_at_edge(i: int, w0: float, w1: float) -> np.ndarray:        # a strip's potential about e_i
+        return (potential(i, w0) - potential(i, w1)) / (w0 - w1)
 
     w0_cut, w1_cut = np.zeros_like(cut), np.zeros_like(cut)
     for j, (w0, w1) in enumerate(wave.widths):
         lo, hi = wave.edges[j], wave.edges[j + 1]
-        strip = (potential(j, w0) - potential(j + 1, w0)
-                 - ((potential(j, w1) - potential(j + 1, w1)) if w1 > 0 else 0.0)) / (w0 - w1)
+        start = strip_at_edge(j, w0, w1)
+        strip = start - strip_at_edge(j + 1, w0, w1)
         whole += strip
         left += np.where((cut >= hi)[:, None], strip, 0.0)
         inside = (cut > lo) & (cut < hi)
         w0_cut, w1_cut = np.where(inside, w0, w0_cut), np.where(inside, w1, w1_cut)
-        left += np.where(inside[:, None], (potential(j, w0) - (potential(j, w1) if w1 > 0 else 0.0)) / (w0 - w1), 0.0)
+        left += np.where(inside[:, None], start, 0.0)
     split = w0_cut > 0                                                     # the cut is inside the hole
     at_cut = np.where(split[:, None], sinc2_potential(scale * w0_cut[:, None] * (edge - cut[:, None]))
                       - sinc2_potential(scale * w1_cut[:, None] * (edge - cut[:, None])), 0.0)
@@ -684,7 +687,8 @@ class _KroneckerTerms:
         ax = sp.csr_matrix(tx.length.reshape(tx.valid.size, -1)) @ rows.T       # (x pairs, R)
         self.ay = self._stack(ay, ty, self.shape_y, dtype)                     # (R h, H_px)
         self.ax = self._stack(ax, tx, self.shape_x, dtype)                     # (R w, W_px)
-        self.nnz = self.ay.nnz * self.ax.nnz // max(self.terms, 1)
+        nnz_y, nnz_x = np.diff(self.ay.indptr[::h]), np.diff(self.ax.indptr[::w])   # per term r
+        self.nnz_bound = int(np.dot(nnz_y, nnz_x))          # sum_r nnz(Ay_r) nnz(Ax_r) >= the explicit non-zeros
         ax_cat = sp.hstack([self.ax[r * w:(r + 1) * w] for r in range(self.terms)], format="csr")
         self._apply = (_row_blocks(self.ay), _row_blocks(ax_cat))                 # Ay, [Ax_1 ... Ax_R]
         self._adjoint = (_row_blocks(ax_cat.T.tocsr()), _row_blocks(self.ay.T.tocsr()))  # [Ax_r^T], [Ay_r^T]
@@ -718,7 +722,8 @@ class _KroneckerTerms:
     def explicit(self) -> sp.csr_matrix:
         """``sum_r kron(Ay_r, Ax_r)`` as one CSR matrix (cells row-major, pixels row-major)."""
         (h, _), (w, _) = self.shape_y, self.shape_x
-        memory.require(24.0 * self.nnz, f"the explicit wave projection matrix (up to {self.nnz:.3g} non-zeros)")
+        memory.require(24.0 * self.nnz_bound,
+                       f"the explicit wave projection matrix (up to {self.nnz_bound:.3g} non-zeros)")
         out = None
         for r in range(self.terms):
             part = sp.kron(self.ay[r * h:(r + 1) * h], self.ax[r * w:(r + 1) * w], format="csr")
@@ -793,7 +798,7 @@ class LightFieldProjection:
         if wave is not None and extra_x is None:   # the diffracted operator: a sum of Kronecker products
             self._terms = _KroneckerTerms(tx, ty, weight, cfg, dtype)
             self._matrix = None
-            seen = self._terms.nnz > 0
+            seen = self._terms.nnz_bound > 0
         else:
             self._terms = None
             self._matrix = _assemble(cfg, quad, tx, ty, weight, hole_weight, extra_x, block, dtype)
