@@ -113,6 +113,8 @@ def test_short_wavelengths_give_the_geometric_operator():
     scale = abs(G).max()
     misses = [abs(LightFieldProjection(wave(cfg, nm), dtype=np.float64).sparse() - G).max() / scale
               for nm in (555.0, 5.0, 0.05)]
+    print("largest weight difference from the geometric operator, of the largest weight, at 555 / 5 / 0.05 nm:",
+          " / ".join(f"{m:.3g}" for m in misses))
     assert misses[0] > 0.1                                          # diffraction matters at 555 nm ...
     assert misses[1] < misses[0] / 50 and misses[2] < misses[1] / 50  # ... and vanishes like lambda
     assert misses[2] < 1e-4
@@ -142,6 +144,7 @@ def test_more_strips_converge():
             for n in (2, 4, 8, 16)}
     inside = interior_cells(cfg)
     step = [np.sqrt(np.mean((seen[a] - seen[b])[inside] ** 2)) for a, b in ((2, 4), (4, 8), (8, 16))]
+    print("RMS change (of white) from 2 to 4, 4 to 8, 8 to 16 strips:", " / ".join(f"{v:.2e}" for v in step))
     assert step[1] < step[0] / 1.5 and step[2] < step[1] / 1.5
     assert step[1] < 2e-3 and step[2] < 5e-4        # the default 4 strips: within 0.15 % of 16 (of white)
 

@@ -62,6 +62,8 @@ def test_emitting_gaps_show_through_the_centre_of_the_holes():
     reference = (wave_reference.row_matrix(cfg) @ ones)[cells]
     ours, geometric = (row_operator(wave) @ ones)[cells], (row_operator(cfg) @ ones)[cells]
     ripple = np.sqrt(np.mean((reference - reference.mean()) ** 2))
+    print(f"white at fill factor 0.6: reference {reference.min():.4f}-{reference.max():.4f}, wave "
+          f"{ours.min():.4f}-{ours.max():.4f}, geometric {geometric.min():.4f}-{geometric.max():.4f}")
     assert ripple > 0.005                                             # 1 % peak to peak
     assert np.sqrt(np.mean((ours - reference) ** 2)) < 0.3 * ripple
     assert np.sqrt(np.mean((geometric - reference) ** 2)) > 0.7 * ripple
@@ -89,6 +91,8 @@ def test_in_focus_weights_are_the_holes_diffraction():
     brute = np.array(power) / np.sum(power)
     ours = row_operator(cfg).toarray()[cell, pixels]
     assert lam < 1e-3
+    worst = np.abs(ours / ours.sum() - brute).max()
+    print(f"in focus: largest per-pixel difference from the brute-force integral {worst:.4f} of the cell's light")
     np.testing.assert_allclose(ours / ours.sum(), brute, atol=0.004)
 
 
