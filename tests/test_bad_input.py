@@ -1,9 +1,11 @@
-"""Bad input, table-driven: every case is one line on stderr, exit 2, and nothing changed on disk.
+"""Bad input, table-driven: every case is one line on stderr, exit 2, its reason, and nothing changed.
 
-Each row is a command line run in a scratch folder holding a few files (a pattern of the right
-and of the wrong size, a NaN pattern, a binary "TOML", a folder of the user's own files, a fake
-reference folder, ...). The test snapshots the folder before and after, so a refused command
-that wrote, moved or deleted anything fails.
+Each row is a command line and a phrase its message must contain -- the reason it is refused, so
+a command that refused everything, or for the wrong reason, fails. Rows run in a scratch folder
+holding a few files (patterns of the right and of the wrong size, a NaN pattern, a binary "TOML",
+the user's own EXR, PNG, XML and TOML files, vcsim's earlier output and copies of it the user
+changed, a reference folder, ...). The test snapshots the folder before and after (every file's
+bytes), so a refused command that wrote, moved or deleted anything fails.
 """
 
 from __future__ import annotations
@@ -23,200 +25,392 @@ SMALL = ["--set", "panel.width_px=100", "--set", "panel.height_px=80"]   # 20 x 
 IPOD = ["ipod-touch4"]
 HUGE_PANEL = ["--set", "panel.width_px=1000000", "--set", "panel.height_px=1000000"]
 
-CASES = {
+IPOD_SCHEMATIC = [*IPOD, "--set", "eye.model=schematic"]
+ZERNIKE = ["--set", "eye.model=zernike"]
+CASES = {   # name: (command line, a phrase its one-line message must contain: the reason)
     # ---- configs and overrides (info is the cheapest command that loads one) ----
-    "unknown preset": ["info", "ipod-touch5"],
-    "missing config file": ["info", "missing.toml"],
-    "binary toml": ["info", "binary.toml"],
-    "folder as config": ["info", "adir"],
-    "invalid toml": ["info", "broken.toml"],
-    "negative pitch": ["info", *IPOD, "--set", "panel.pitch_mm=-1"],
-    "pinhole below a micron": ["info", *IPOD, "--set", "mask.pinhole_size_mm=1e-170"],
-    "pitch below a micron": ["info", *IPOD, "--set", "panel.pitch_mm=1e-300"],
-    "zero eye distance": ["info", *IPOD, "--set", "eye.distance_mm=0"],
-    "eye distance below a micron": ["info", *IPOD, "--set", "eye.distance_mm=1e-7"],
-    "index below 1": ["info", *IPOD, "--set", "spacer.index=0.5"],
-    "index of no solid": ["info", *IPOD, "--set", "spacer.index=1e9"],
-    "focus and prescription": ["info", *IPOD, "--set", "eye.focus_mm=450", "--set", "eye.prescription_d=1"],
-    "prescription and focus": ["info", *IPOD, "--set", "eye.prescription_d=1", "--set", "eye.focus_mm=450"],
-    "unknown section": ["info", *IPOD, "--set", "nosuch.key=1"],
-    "unknown key": ["info", *IPOD, "--set", "panel.colour=1"],
-    "override without =": ["info", *IPOD, "--set", "panel.pitch_mm"],
-    "panel not a multiple of k": ["info", *IPOD, "--set", "panel.width_px=961"],
-    "fractional pixel count": ["info", *IPOD, "--set", "panel.width_px=960.5"],
-    "nan pupil": ["info", *IPOD, "--set", "eye.pupil_mm=nan"],
-    "string pupil": ["info", *IPOD, "--set", 'eye.pupil_mm="six"'],
-    "list pupil": ["info", *IPOD, "--set", "eye.pupil_mm=[6, 7]"],
-    "fill factor above 1": ["info", *IPOD, "--set", "panel.fill_factor=1.5"],
-    "prescription beyond infinity": ["info", *IPOD, "--set", "eye.prescription_d=10"],
-    "unknown pinhole shape": ["info", *IPOD, "--set", "mask.pinhole_shape=hex"],
-    "pinhole larger than its pitch": ["info", *IPOD, "--set", "mask.pinhole_size_mm=0.5"],
+    "unknown preset": (["info", "ipod-touch5"], "unknown preset or missing config file 'ipod-touch5'"),
+    "missing config file": (["info", "missing.toml"], "config file not found: missing.toml"),
+    "binary toml": (["info", "binary.toml"], "not a text file"),
+    "folder as config": (["info", "adir"], "adir is a folder"),
+    "invalid toml": (["info", "broken.toml"], "not valid TOML"),
+    "negative pitch": (["info", *IPOD, "--set", "panel.pitch_mm=-1"], "panel.pitch_mm must be > 0"),
+    "pinhole below a micron": (["info", *IPOD, "--set", "mask.pinhole_size_mm=1e-170"],
+                               "mask.pinhole_size_mm = 1e-170 mm is below a micron"),
+    "pitch below a micron": (["info", *IPOD, "--set", "panel.pitch_mm=1e-300"], "panel.pitch_mm = 1e-300 mm is below"),
+    "zero eye distance": (["info", *IPOD, "--set", "eye.distance_mm=0"], "eye.distance_mm must be > 0"),
+    "eye distance below a micron": (["info", *IPOD, "--set", "eye.distance_mm=1e-7"], "below a micron"),
+    "index below 1": (["info", *IPOD, "--set", "spacer.index=0.5"], "spacer.index must be >= 1"),
+    "index of no solid": (["info", *IPOD, "--set", "spacer.index=1e9"], "not a transparent solid's"),
+    "focus and prescription": (["info", *IPOD, "--set", "eye.focus_mm=450", "--set", "eye.prescription_d=1"],
+                               "not focus_mm and prescription_d"),
+    "prescription and focus": (["info", *IPOD, "--set", "eye.prescription_d=1", "--set", "eye.focus_mm=450"],
+                               "not focus_mm and prescription_d"),
+    "unknown section": (["info", *IPOD, "--set", "nosuch.key=1"], "unknown config section 'nosuch'"),
+    "unknown key": (["info", *IPOD, "--set", "panel.colour=1"], "unknown key panel.colour"),
+    "override without =": (["info", *IPOD, "--set", "panel.pitch_mm"], "an override is SECTION.KEY=VALUE"),
+    "panel not a multiple of k": (["info", *IPOD, "--set", "panel.width_px=961"], "not a multiple of"),
+    "fractional pixel count": (["info", *IPOD, "--set", "panel.width_px=960.5"],
+                               "panel.width_px must be a whole number (got 960.5)"),
+    "nan pupil": (["info", *IPOD, "--set", "eye.pupil_mm=nan"], "eye.pupil_mm must be finite"),
+    "string pupil": (["info", *IPOD, "--set", 'eye.pupil_mm="six"'], "eye.pupil_mm must be a number"),
+    "list pupil": (["info", *IPOD, "--set", "eye.pupil_mm=[6, 7]"], "not a list"),
+    "fill factor above 1": (["info", *IPOD, "--set", "panel.fill_factor=1.5"], "panel.fill_factor must be in (0, 1]"),
+    "prescription beyond infinity": (["info", *IPOD, "--set", "eye.prescription_d=10"], "beyond infinity"),
+    "unknown pinhole shape": (["info", *IPOD, "--set", "mask.pinhole_shape=hex"], "mask.pinhole_shape must be one of"),
+    "pinhole larger than its pitch": (["info", *IPOD, "--set", "mask.pinhole_size_mm=0.5"],
+                                      "larger than the pinhole pitch"),
+    # ---- NaN, infinity and no upper bound where a number must be physical (every command) ----
+    "nan whole number": (["info", *IPOD, "--set", "panel.width_px=nan"],
+                         "panel.width_px must be a whole number (got nan)"),
+    "infinite whole number": (["solve", *IPOD, "camera", "--out", "o.exr", "--set", "mask.pixels_per_pinhole=inf"],
+                              "mask.pixels_per_pinhole must be a whole number (got inf)"),
+    "nan whole number from a file, info": (["info", "nan-width.toml"],
+                                           "panel.width_px must be a whole number (got nan)"),
+    "nan whole number from a file, solve": (["solve", "nan-width.toml", "camera", "--out", "o.exr"], "(got nan)"),
+    "nan whole number from a file, validate": (["validate", "nan-width.toml", "--out", "v"], "(got nan)"),
+    "nan whole number from a file, figure": (["figure", "tradeoff", "--config", "nan-width.toml", "--out", "f"],
+                                             "(got nan)"),
+    "nan whole number from a file, bench": (["bench", "operator", "nan-width.toml"], "(got nan)"),
+    "nan whole number from a file, scene": (["scene", "nan-width.toml", "-o", "s.xml"], "(got nan)"),
+    "fill factor of no emitter": (["info", *IPOD, "--set", "panel.fill_factor=1e-300"],
+                                  "makes the emitting square 7.8e-152 mm wide, below a micron"),
+    "pitch of no pixel": (["info", *IPOD, "--set", "panel.pitch_mm=1e308"], "panel.pitch_mm = 1e+308 mm is beyond"),
+    "display at infinity": (["info", *IPOD, "--set", "eye.distance_mm=1e300"], "a display beyond 1 km"),
+    "gap of a metre": (["info", *IPOD, "--set", "spacer.gap_mm=5000"], "spacer.gap_mm = 5000 mm is beyond"),
+    "eye a kilometre off the display": (["info", *IPOD, "--set", "eye.offset_x_mm=1e7"], "eye.offset_x_mm = 1e+07"),
+    "display of a hundred metres": (["info", *IPOD, "--set", "panel.pitch_mm=99", "--set", "panel.width_px=5000"],
+                                    "no display is that large"),
+    "eye a micron from the display": (["info", *IPOD, "--set", "eye.distance_mm=0.001"],
+                                      "no display is nearer than 10 mm"),
+    "focus a micron from the eye": (["info", *IPOD, "--set", "eye.focus_mm=0.001"], "out of focus, beyond +-50 D"),
+    "newline in an override": (["info", *IPOD, "--set", "eye.pupil_mm=6\npanel.pitch_mm=1"], "holds a newline"),
+    "tab in an override": (["info", *IPOD, "--set", "eye.pupil_mm=6\t"], "control character"),
+    "a table as the name": (["info", "table-name.toml"], "the config's name must be a string"),
+    "red and blue swapped": (["info", *IPOD, "--set", "panel.primaries_nm=[465, 550, 610]"],
+                             "the longest wavelength first"),
+    "wavelength just past the visible": (["info", *IPOD, "--set", "eye.wavelength_nm=780.0001"],
+                                         "eye.wavelength_nm = 780.0001 is outside"),
     # ---- eye models (vcsim eye / psf) ----
-    "unknown eye model": ["eye", *IPOD, "--set", "eye.model=magic"],
-    "unknown optics model": ["info", *IPOD, "--set", "optics.diffraction=fresnel"],
-    "unknown optics key": ["info", *IPOD, "--set", "optics.coherence=1"],
-    "optics model not a string": ["info", *IPOD, "--set", "optics.diffraction=1"],
-    "wave optics, round holes": ["info", *IPOD, "--set", "optics.diffraction=wave", "--set",
-                                 "mask.pinhole_shape=circle"],
-    "wave optics, hole of a few wavelengths": ["solve", *IPOD, "camera", "--out", "o.exr", "--set",
-                                               "optics.diffraction=wave", "--set", "mask.pinhole_size_mm=0.0015"],
-    "wave optics, wavelength outside the visible": ["solve", *IPOD, "camera", "--out", "o.exr", "--set",
-                                                    "optics.diffraction=wave", "--set", "eye.wavelength_nm=900"],
-    "wave optics, hole below a wavelength": ["info", *IPOD, "--set", "optics.diffraction=wave", "--set",
-                                             "mask.pinhole_size_mm=0.0004"],
-    "nan zernike coefficient": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.zernike_um=[0, nan]"],
-    "infinite zernike coefficient": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.zernike_um=[0, inf]"],
-    "more than 66 zernike terms": ["eye", *IPOD, "--set", "eye.model=zernike", "--set",
-                                   "eye.zernike_um=[" + ", ".join(["0.01"] * 67) + "]"],
-    "a number where a list is expected": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.zernike_um=0.2"],
-    "zernike terms on a thin lens": ["eye", *IPOD, "--set", "eye.zernike_um=[0, 0, 0, 0, 0.2]"],
-    "cylinder without axis": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.cylinder_d=-1"],
-    "axis beyond 180": ["eye", *IPOD, "--set", "eye.model=zernike", "--set", "eye.cylinder_d=-1",
-                        "--set", "eye.axis_deg=270"],
-    "negative accommodation": ["eye", *IPOD, "--set", "eye.model=schematic", "--set", "eye.accommodation_d=-1"],
-    "accommodation beyond the lens": ["eye", *IPOD, "--set", "eye.model=schematic", "--set", "eye.accommodation_d=15"],
-    "focus nearer than accommodation allows": ["eye", *IPOD, "--set", "eye.model=schematic",
-                                               "--set", "eye.focus_mm=50"],
-    "focus and accommodation": ["eye", *IPOD, "--set", "eye.model=schematic", "--set", "eye.focus_mm=450",
-                                "--set", "eye.accommodation_d=1"],
-    "accommodation on a thin lens": ["eye", *IPOD, "--set", "eye.accommodation_d=1"],
-    "surface table that misses a surface": ["eye", "tiny-lens.toml"],
-    "surface table with total internal reflection": ["eye", "tir-lens.toml"],
-    "surface table with an unknown key": ["eye", "odd-lens.toml"],
-    "wavelength outside the visible": ["eye", *IPOD, "--set", "eye.wavelength_nm=1000"],
-    "eye at a wavelength outside the visible": ["eye", *IPOD, "--wavelength-nm", "300"],
-    "primary outside the visible": ["eye", *IPOD, "--set", "panel.primaries_nm=[610, 550, 200]"],
-    "two primaries": ["eye", *IPOD, "--set", "panel.primaries_nm=[610, 550]"],
-    "chromatic not a boolean": ["eye", *IPOD, "--set", "eye.chromatic=3"],
-    "psf into the current folder": ["psf", *IPOD, "--out", "."],
-    "psf into a user folder": ["psf", *IPOD, "--out", "userfiles", "--force"],
+    "unknown eye model": (["eye", *IPOD, "--set", "eye.model=magic"], "eye.model must be one of"),
+    "unknown optics model": (["info", *IPOD, "--set", "optics.diffraction=fresnel"],
+                             "optics.diffraction must be one of"),
+    "unknown optics key": (["info", *IPOD, "--set", "optics.coherence=1"], "unknown key optics.coherence"),
+    "optics model not a string": (["info", *IPOD, "--set", "optics.diffraction=1"], "must be a string"),
+    "wave optics, round holes": (["info", *IPOD, "--set", "optics.diffraction=wave", "--set",
+                                  "mask.pinhole_shape=circle"], "needs square pinholes"),
+    "wave optics, hole of a few wavelengths": (["solve", *IPOD, "camera", "--out", "o.exr", "--set",
+                                                "optics.diffraction=wave", "--set", "mask.pinhole_size_mm=0.0015"],
+                                               "2.7 wavelengths"),
+    "wave optics, wavelength outside the visible": (["solve", *IPOD, "camera", "--out", "o.exr", "--set",
+                                                     "optics.diffraction=wave", "--set", "eye.wavelength_nm=900"],
+                                                    "outside the visible"),
+    "wave optics, hole below a wavelength": (["info", *IPOD, "--set", "optics.diffraction=wave", "--set",
+                                              "mask.pinhole_size_mm=0.0004"], "smaller than a wavelength"),
+    "nan zernike coefficient": (["eye", *IPOD, *ZERNIKE, "--set", "eye.zernike_um=[0, nan]"],
+                                "eye.zernike_um[1] must be finite"),
+    "infinite zernike coefficient": (["eye", *IPOD, *ZERNIKE, "--set", "eye.zernike_um=[0, inf]"],
+                                     "eye.zernike_um[1] must be finite"),
+    "more than 66 zernike terms": (["eye", *IPOD, *ZERNIKE, "--set",
+                                    "eye.zernike_um=[" + ", ".join(["0.01"] * 67) + "]"], "at most 66"),
+    "a number where a list is expected": (["eye", *IPOD, *ZERNIKE, "--set", "eye.zernike_um=0.2"],
+                                          "must be a list of numbers"),
+    "zernike terms on a thin lens": (["eye", *IPOD, "--set", "eye.zernike_um=[0, 0, 0, 0, 0.2]"],
+                                     "applies to the zernike model"),
+    "defocus of a tenth of a millimetre": (["eye", *IPOD, *ZERNIKE, "--set", "eye.zernike_um=[0, 0, 0, 0, 1e308]"],
+                                           "eye.zernike_um[4] = 1e+308 um is beyond"),
+    "psf of an infinite wavefront": (["psf", *IPOD, *ZERNIKE, "--set", "eye.zernike_um=[0, 0, 0, 0, 0, 0, 0, 1e300]"],
+                                     "eye.zernike_um[7] = 1e+300 um is beyond"),
+    "defocus beyond any eye": (["eye", *IPOD, *ZERNIKE, "--set", "eye.pupil_mm=1", "--set",
+                                "eye.zernike_um=[0, 0, 0, 0, 50]"], "a refraction M = -1386 D"),
+    "cylinder of a billion dioptres": (["eye", *IPOD, *ZERNIKE, "--set", "eye.cylinder_d=-1e9", "--set",
+                                        "eye.axis_deg=10"], "eye.cylinder_d = -1e+09 D is beyond +-50 D"),
+    "cylinder without axis": (["eye", *IPOD, *ZERNIKE, "--set", "eye.cylinder_d=-1"], "needs eye.axis_deg"),
+    "axis beyond 180": (["eye", *IPOD, *ZERNIKE, "--set", "eye.cylinder_d=-1", "--set", "eye.axis_deg=270"],
+                        "eye.axis_deg must be in 0-180"),
+    "negative accommodation": (["eye", *IPOD_SCHEMATIC, "--set", "eye.accommodation_d=-1"], "within 0-10 D"),
+    "accommodation beyond the lens": (["eye", *IPOD_SCHEMATIC, "--set", "eye.accommodation_d=15"], "within 0-10 D"),
+    "focus nearer than accommodation allows": (["eye", *IPOD_SCHEMATIC, "--set", "eye.focus_mm=50"],
+                                               "cannot focus at 50 mm"),
+    "focus and accommodation": (["eye", *IPOD_SCHEMATIC, "--set", "eye.focus_mm=450", "--set",
+                                 "eye.accommodation_d=1"], "not accommodation_d and focus_mm"),
+    "accommodation on a thin lens": (["eye", *IPOD, "--set", "eye.accommodation_d=1"],
+                                     "applies to the schematic model"),
+    "surface table that misses a surface": (["eye", "tiny-lens.toml"], "axial ray bundle of a 6 mm pupil misses"),
+    "surface table with total internal reflection": (["eye", "tir-lens.toml"], "totally internally reflected"),
+    "surface table with an unknown key": (["eye", "odd-lens.toml"], "unknown key 'colour'"),
+    "surface table without a stop": (["eye", "stopless-lens.toml"], "exactly one row with is_stop = true"),
+    "surface table with a material on the image row": (["eye", "image-glass-lens.toml"],
+                                                        "is the image surface: a material or index after it"),
+    "wavelength outside the visible": (["eye", *IPOD, "--set", "eye.wavelength_nm=1000"], "outside the visible"),
+    "eye at a wavelength outside the visible": (["eye", *IPOD, "--wavelength-nm", "300"],
+                                                "a wavelength must be in 380-780 nm"),
+    "eye just past the visible": (["eye", *IPOD, "--wavelength-nm", "780.0001"], "got 780.0001"),
+    "primary outside the visible": (["eye", *IPOD, "--set", "panel.primaries_nm=[610, 550, 200]"],
+                                    "holds 200, outside the visible"),
+    "two primaries": (["eye", *IPOD, "--set", "panel.primaries_nm=[610, 550]"], "needs 3 wavelengths"),
+    "chromatic not a boolean": (["eye", *IPOD, "--set", "eye.chromatic=3"], "must be true or false"),
+    "psf into the current folder": (["psf", *IPOD, "--out", "."], "it is the current directory"),
+    "psf into a user folder": (["psf", *IPOD, "--out", "userfiles", "--force"], "was not written by vcsim"),
     # ---- forward: inputs and outputs ----
-    "missing pattern": ["forward", *IPOD, "missing.exr", "--out", "o.exr"],
-    "pattern of the wrong size": ["forward", *IPOD, "small.exr", "--out", "o.exr"],
-    "nan pattern": ["forward", *IPOD, "nan.exr", "--out", "o.exr"],
-    "pattern above 1": ["forward", *IPOD, "bright.exr", "--out", "o.exr"],
-    "unsupported image type": ["forward", *IPOD, "pattern.tiff", "--out", "o.exr"],
-    "corrupt exr": ["forward", *IPOD, "corrupt.exr", "--out", "o.exr"],
-    "output exists": ["forward", *IPOD, "pattern.exr", "--out", "existing.exr"],
-    "output is the input": ["forward", *IPOD, "pattern.exr", "--out", "pattern.exr", "--force"],
-    "two outputs on one path": ["forward", *IPOD, "pattern.exr", "--out", "o.exr", "--png", "o.exr"],
-    "output is a folder": ["forward", *IPOD, "pattern.exr", "--out", "adir", "--force"],
-    "output parent missing": ["forward", *IPOD, "pattern.exr", "--out", "nodir/o.exr"],
-    "output parent not writable": ["forward", *IPOD, "pattern.exr", "--out", "/proc/vcsim-o.exr"],
+    "missing pattern": (["forward", *IPOD, "missing.exr", "--out", "o.exr"], "image file not found: missing.exr"),
+    "pattern of the wrong size": (["forward", *IPOD, "small.exr", "--out", "o.exr"],
+                                  "is 100x80 but the panel is 960x640"),
+    "nan pattern": (["forward", *IPOD, "nan.exr", "--out", "o.exr"], "contains NaN"),
+    "pattern above 1": (["forward", *IPOD, "bright.exr", "--out", "o.exr"], "has values outside [0, 1]"),
+    "unsupported image type": (["forward", *IPOD, "pattern.tiff", "--out", "o.exr"], "unsupported image type '.tiff'"),
+    "corrupt exr": (["forward", *IPOD, "corrupt.exr", "--out", "o.exr"], "cannot read image"),
+    "output exists": (["forward", *IPOD, "pattern.exr", "--out", "existing.exr"], "existing.exr exists (use --force"),
+    "output is the input": (["forward", *IPOD, "pattern.exr", "--out", "pattern.exr", "--force"], "also an input"),
+    "output is a link to the input": (["forward", *IPOD, "pattern.exr", "--out", "link.exr", "--force"],
+                                      "also an input"),
+    "two outputs on one path": (["solve", *IPOD, "camera", "--out", "o.exr", "--perceived", "o.exr"],
+                                "two outputs of one command on the same path"),
+    "output is a folder": (["forward", *IPOD, "pattern.exr", "--out", "adir.exr", "--force"], "is a folder"),
+    "output parent missing": (["forward", *IPOD, "pattern.exr", "--out", "nodir/o.exr"], "folder nodir does not exist"),
+    "output parent not writable": (["forward", *IPOD, "pattern.exr", "--out", "/proc/vcsim-o.exr"], "not writable"),
+    "output ends in a slash": (["forward", *IPOD, "pattern.exr", "--out", "newdir/"], "ends in '/'"),
+    "output of the wrong kind": (["forward", *IPOD, "pattern.exr", "--out", "mine.txt", "--force"],
+                                 "give it the .exr suffix"),
+    "force onto a user's exr": (["forward", *IPOD, "pattern.exr", "--out", "their.exr", "--force"],
+                                "their.exr was not written by vcsim as an EXR image"),
+    "force onto a user's png": (["forward", *IPOD, "pattern.exr", "--out", "o.exr", "--png", "their.png", "--force"],
+                                "their.png was not written by vcsim as a PNG image"),
+    "force onto the command's own config": (["forward", "cfg.exr", "small.exr", "--out", "cfg.exr", "--force"],
+                                            "also an input"),
+    "config as an exr output": (["forward", "small.toml", "small.exr", "--out", "small.toml", "--force"],
+                                "give it the .exr suffix"),
+    "output into the references": (["forward", *IPOD, "pattern.exr", "--out", "refs/ipod-crop-air/reference.exr",
+                                    "--force"], "lies in the regression references"),
     # ---- solve ----
-    "unknown target": ["solve", *IPOD, "nosuch", "--out", "o.exr"],
-    "negative bias": ["solve", *IPOD, "camera", "--out", "o.exr", "--bias", "-1"],
-    "nan bias": ["solve", *IPOD, "camera", "--out", "o.exr", "--bias", "nan"],
-    "unknown method": ["solve", *IPOD, "camera", "--out", "o.exr", "--method", "magic"],
-    "zero layers": ["solve", *IPOD, "camera", "--out", "o.exr", "--method", "multilayer", "--layers", "0"],
-    "negative light for fast": ["solve", *IPOD, "camera", "--out", "o.exr", "--negative-light"],
-    "bias for wiener": ["solve", *IPOD, "camera", "--out", "o.exr", "--method", "wiener", "--bias", "0.2"],
-    "zero iterations": ["solve", *IPOD, "camera", "--out", "o.exr", "--method", "richardson-lucy",
-                        "--iterations", "0"],
-    "target of the wrong size": ["solve", *IPOD, "target.png", "--out", "o.exr"],
-    "eye that sees nothing": ["solve", *IPOD, "camera", "--out", "o.exr", "--set", "eye.offset_x_mm=10000"],
-    "interior too small to judge": ["solve", *IPOD, "camera", "--out", "o.exr", "--set", "panel.width_px=60",
-                                    "--set", "panel.height_px=60"],
-    "huge pupil": ["solve", *IPOD, "camera", "--out", "o.exr", "--set", "eye.pupil_mm=500"],
-    "eye at the mask": ["solve", *IPOD, "camera", "--out", "o.exr", "--set", "eye.distance_mm=0.01"],
-    "huge panel": ["solve", *IPOD, "camera", "--out", "o.exr", *HUGE_PANEL],
-    "solve output parent not writable": ["solve", *IPOD, "camera", "--out", "/proc/vcsim-o.exr"],
+    "unknown target": (["solve", *IPOD, "nosuch", "--out", "o.exr"], "neither a built-in target"),
+    "folder as target": (["solve", *IPOD, "adir", "--out", "o.exr"], "adir is a folder, not an image file"),
+    "negative bias": (["solve", *IPOD, "camera", "--out", "o.exr", "--bias", "-1"], "the bias must be"),
+    "nan bias": (["solve", *IPOD, "camera", "--out", "o.exr", "--bias", "nan"], "expected a finite number"),
+    "unknown method": (["solve", *IPOD, "camera", "--out", "o.exr", "--method", "magic"], "invalid choice: 'magic'"),
+    "zero layers": (["solve", *IPOD, "camera", "--out", "o.exr", "--method", "multilayer", "--layers", "0"],
+                    "--layers: expected a whole number >= 1"),
+    "negative light for fast": (["solve", *IPOD, "camera", "--out", "o.exr", "--negative-light"],
+                                "negative light applies to"),
+    "bias for wiener": (["solve", *IPOD, "camera", "--out", "o.exr", "--method", "wiener", "--bias", "0.2"],
+                        "a bias applies to light-field prefiltering"),
+    "zero iterations": (["solve", *IPOD, "camera", "--out", "o.exr", "--method", "richardson-lucy",
+                         "--iterations", "0"], "--iterations: expected a whole number >= 1"),
+    "target of the wrong size": (["solve", *IPOD, "target.png", "--out", "o.exr"], "is 10x10 but the light field"),
+    "eye that sees nothing": (["solve", *IPOD, "camera", "--out", "o.exr", "--set", "eye.offset_x_mm=10000"],
+                              "the eye sees none of the display"),
+    "interior too small to judge": (["solve", *IPOD, "camera", "--out", "o.exr", "--set", "panel.width_px=60",
+                                     "--set", "panel.height_px=60"], "too small to judge"),
+    "huge pupil": (["solve", *IPOD, "camera", "--out", "o.exr", "--set", "eye.pupil_mm=500"],
+                   "eye.pupil_mm = 500 mm is beyond 100 mm"),
+    "eye at the mask": (["solve", *IPOD, "camera", "--out", "o.exr", "--set", "eye.distance_mm=0.01"],
+                        "no display is nearer than 10 mm"),
+    "huge panel": (["solve", *IPOD, "camera", "--out", "o.exr", *HUGE_PANEL], "target image needs about"),
+    "projection beyond memory": (["solve", *IPOD, "camera", "--out", "o.exr", "--set", "eye.pupil_mm=90", "--set",
+                                  "panel.width_px=9600", "--set", "panel.height_px=6400"],
+                                 "the projection matrix (at least"),
+    "wave projection of a coma eye beyond memory": (["solve", *IPOD, "camera", "--out", "o.exr", *ZERNIKE, "--set",
+                                                     "eye.zernike_um=[0,0,0,0,0,0,0,0.3]", "--set", "eye.pupil_mm=12",
+                                                     "--set", "optics.diffraction=wave", "--set", "panel.width_px=5120",
+                                                     "--set", "panel.height_px=5120"],
+                                                    "pixels (wave optics, an eye coupling x and y: dense)"),
+    "solve output parent not writable": (["solve", *IPOD, "camera", "--out", "/proc/vcsim-o.exr"], "not writable"),
+    "force onto a user's perceived exr": (["solve", *IPOD, "camera", "--out", "o.exr", "--perceived", "their.exr",
+                                           "--force"], "their.exr was not written by vcsim"),
     # ---- demo: output folders ----
-    "demo into the current folder": ["demo", "--out", ".", "--force"],
-    "demo into the parent folder": ["demo", "--out", "..", "--force"],
-    "demo into a user folder": ["demo", "--out", "userfiles", "--force"],
-    "demo into a vcsim folder with a user file": ["demo", "--out", "tampered", "--force"],
-    "demo into a missing parent": ["demo", "--out", "missing/sub"],
-    "demo over its own output without force": ["demo", "--out", "earlier"],
-    "demo into the references": ["demo", "--out", "refs", "--force"],
-    "demo onto a file": ["demo", "--out", "existing.exr", "--force"],
-    "demo of an unknown target": ["demo", "--target", "nosuch", "--out", "d"],
+    "demo into the current folder": (["demo", "--out", ".", "--force"], "it is the current directory"),
+    "demo into the parent folder": (["demo", "--out", "..", "--force"], "it is the current directory or contains it"),
+    "demo into a user folder": (["demo", "--out", "userfiles", "--force"], "was not written by vcsim"),
+    "demo into a vcsim folder with a user file": (["demo", "--out", "tampered", "--force"],
+                                                  "holds files vcsim did not write or that changed since (notes.txt)"),
+    "demo into a vcsim folder with a user's empty sub-folder": (["demo", "--out", "with-subfolder", "--force"],
+                                                                "did not write or that changed since (mine)"),
+    "demo into a vcsim folder with a changed file": (["demo", "--out", "edited", "--force"],
+                                                     "changed since (metrics.json)"),
+    "demo into a missing parent": (["demo", "--out", "missing/sub"], "folder missing does not exist"),
+    "demo over its own output without force": (["demo", "--out", "earlier"], "exists (use --force"),
+    "demo into the references": (["demo", "--out", "refs", "--force"], "it holds regression references"),
+    "demo onto a file": (["demo", "--out", "existing.exr", "--force"], "exists and is not a folder"),
+    "demo of an unknown target": (["demo", "--target", "nosuch", "--out", "d"], "unknown built-in target 'nosuch'"),
+    "demo over a folder holding its config": (["demo", "earlier-config/small.toml", "--out", "earlier-config",
+                                               "--force"], "lies in the output folder"),
     # ---- scene / render ----
-    "scene negative spp": ["scene", *IPOD, "-o", "s.xml", "--spp", "-5"],
-    "scene zero spp": ["scene", *IPOD, "-o", "s.xml", "--spp", "0"],
-    "scene zero film pixels": ["scene", *IPOD, "-o", "s.xml", "--film-px-per-cell", "0"],
-    "scene texture of the wrong size": ["scene", *IPOD, "-o", "adir/s.xml", "--texture-from", "small.exr"],
-    "render negative seed": ["render", "small.toml", "small.exr", "-o", "r.exr", "--seed", "-1"],
-    "render seed above 2^32-1": ["render", "small.toml", "small.exr", "-o", "r.exr", "--seed", "4294967296"],
-    "render zero spp": ["render", "small.toml", "small.exr", "-o", "r.exr", "--spp", "0"],
-    "render spp 1e9": ["render", "small.toml", "small.exr", "-o", "r.exr", "--spp", "1e9"],
-    "render spp beyond memory": ["render", "small.toml", "small.exr", "-o", "r.exr", "--spp", "100000000000"],
-    "render one pass": ["render", "small.toml", "small.exr", "-o", "r.exr", "--passes", "1"],
-    "render unknown variant": ["render", "small.toml", "small.exr", "-o", "r.exr", "--variant", "nosuch"],
+    "scene negative spp": (["scene", *IPOD, "-o", "s.xml", "--spp", "-5"], "--spp: expected a whole number >= 1"),
+    "scene zero spp": (["scene", *IPOD, "-o", "s.xml", "--spp", "0"], "--spp: expected a whole number >= 1"),
+    "scene zero film pixels": (["scene", *IPOD, "-o", "s.xml", "--film-px-per-cell", "0"], "--film-px-per-cell"),
+    "scene texture of the wrong size": (["scene", *IPOD, "-o", "adir/s.xml", "--texture-from", "small.exr"],
+                                        "is 100x80 but the panel is 960x640"),
+    "scene onto a user's xml": (["scene", *IPOD, "-o", "mine.xml", "--force"],
+                                "mine.xml was not written by vcsim as a Mitsuba scene"),
+    "scene of the wrong suffix": (["scene", *IPOD, "-o", "s.txt"], "give it the .xml suffix"),
+    "render negative seed": (["render", "small.toml", "small.exr", "-o", "r.exr", "--seed", "-1"],
+                             "a seed is a whole number in 0..4294967295"),
+    "render seed above 2^32-1": (["render", "small.toml", "small.exr", "-o", "r.exr", "--seed", "4294967296"],
+                                 "a seed is a whole number in 0..4294967295, got 4294967296"),
+    "render zero spp": (["render", "small.toml", "small.exr", "-o", "r.exr", "--spp", "0"],
+                        "--spp: expected a whole number >= 1"),
+    "render spp 1e9": (["render", "small.toml", "small.exr", "-o", "r.exr", "--spp", "1e9"], "got '1e9'"),
+    "render spp beyond memory": (["render", "small.toml", "small.exr", "-o", "r.exr", "--spp", "100000000000"],
+                                 "photograph at 12500000000 samples per pixel per pass needs about"),
+    "render one pass": (["render", "small.toml", "small.exr", "-o", "r.exr", "--passes", "1"],
+                        "at least 2 passes"),
+    "render unknown variant": (["render", "small.toml", "small.exr", "-o", "r.exr", "--variant", "nosuch"],
+                               "unknown Mitsuba variant 'nosuch'"),
+    "render empty variant": (["render", "small.toml", "small.exr", "-o", "r.exr", "--variant", ""],
+                             "unknown Mitsuba variant ''"),
+    "render film beyond memory": (["render", "small.toml", "small.exr", "-o", "r.exr", "--film-px-per-cell",
+                                   "100000"], "film (100000x100000 film pixels per cell) needs about"),
     # ---- validate ----
-    "validate zero samples": ["validate", "small.toml", "--samples", "0", "--out", "v"],
-    "validate negative samples": ["validate", "small.toml", "--samples", "-4", "--out", "v"],
-    "validate samples beyond memory": ["validate", "small.toml", "--samples", "10000000000000", "--out", "v"],
-    "validate negative seed": ["validate", "small.toml", "--seed", "-1", "--out", "v"],
-    "validate unknown estimator": ["validate", "small.toml", "--estimator", "magic", "--out", "v"],
-    "validate into the current folder": ["validate", "small.toml", "--out", ".", "--force"],
-    "validate interior too small": ["validate", *IPOD, "--set", "panel.width_px=60", "--set", "panel.height_px=60",
-                                    "--out", "v"],
-    "validate junit exists": ["validate", "small.toml", "--out", "v", "--junit", "existing.exr"],
+    "validate zero samples": (["validate", "small.toml", "--samples", "0", "--out", "v"],
+                              "expected a whole number >= 1, got 0"),
+    "validate negative samples": (["validate", "small.toml", "--samples", "-4", "--out", "v"],
+                                  "expected a whole number >= 1, got -4"),
+    "validate samples beyond memory": (["validate", "small.toml", "--samples", "10000000000000", "--out", "v"],
+                                       "hole sampling at 625000924900 rays per pinhole per pass"),
+    "validate film beyond memory": (["validate", "small.toml", "--film-px-per-cell", "100000", "--out", "v"],
+                                    "film (100000x100000 film pixels per cell) needs about"),
+    "validate negative seed": (["validate", "small.toml", "--seed", "-1", "--out", "v"], "a seed is a whole number"),
+    "validate unknown estimator": (["validate", "small.toml", "--estimator", "magic", "--out", "v"],
+                                   "invalid choice: 'magic'"),
+    "validate into the current folder": (["validate", "small.toml", "--out", ".", "--force"],
+                                         "it is the current directory"),
+    "validate interior too small": (["validate", *IPOD, "--set", "panel.width_px=60", "--set", "panel.height_px=60",
+                                     "--out", "v"], "too small to judge"),
+    "validate junit exists": (["validate", "small.toml", "--out", "v", "--junit", "existing.xml"],
+                              "existing.xml exists (use --force"),
+    "validate junit onto a user's xml": (["validate", "small.toml", "--out", "v", "--junit", "mine.xml", "--force"],
+                                         "mine.xml was not written by vcsim as a JUnit report"),
+    "validate junit onto its own output folder": (["validate", "small.toml", "--out", "v", "--junit", "v"],
+                                                  "give it the .xml suffix"),
+    "validate junit as its own output folder": (["validate", "small.toml", "--out", "v.xml", "--junit", "v.xml"],
+                                                "two outputs of one command on the same path"),
+    "validate junit into a subfolder of its output": (["validate", "small.toml", "--out", "v", "--junit",
+                                                       "v/sub/j.xml"], "lies inside another output"),
+    "validate junit into the references": (["validate", "small.toml", "--out", "v", "--junit",
+                                            "refs/ipod-crop-air/junit.xml"], "lies in the regression references"),
     # ---- regress ----
-    "regress unknown case": ["regress", "nosuch", "--refs", "refs"],
-    "regress unknown case update": ["regress", "nosuch", "--update", "--refs", "refs"],
-    "regress prove negative": ["regress", "--prove", "-1", "--refs", "refs"],
-    "regress prove zero": ["regress", "--prove", "0", "--refs", "refs"],
-    "regress missing refs": ["regress", "--refs", "norefs"],
-    "regress corrupt case.json": ["regress", "ipod-crop-air", "--refs", "corrupt-refs"],
-    "regress reference of the wrong size": ["regress", "ipod-crop-air", "--refs", "wrong-refs"],
-    "regress negative seed": ["regress", "--seed", "-1", "--refs", "refs"],
-    "regress out into the references": ["regress", "ipod-crop-air", "--refs", "refs", "--out", "refs"],
-    "regress out into a user folder": ["regress", "ipod-crop-air", "--refs", "refs", "--out", "userfiles"],
+    "regress unknown case": (["regress", "nosuch", "--refs", "refs"], "unknown regression case 'nosuch'"),
+    "regress unknown case update": (["regress", "nosuch", "--update", "--refs", "refs"],
+                                    "unknown regression case 'nosuch'"),
+    "regress prove negative": (["regress", "--prove", "-1", "--refs", "refs"], "--prove: expected a whole number"),
+    "regress prove zero": (["regress", "--prove", "0", "--refs", "refs"], "--prove: expected a whole number"),
+    "regress prove and update": (["regress", "--prove", "3", "--update", "--refs", "refs"], "it takes no --prove"),
+    "regress missing refs": (["regress", "--refs", "norefs"], "no reference folder norefs"),
+    "regress corrupt case.json": (["regress", "ipod-crop-air", "--refs", "corrupt-refs"], "is not a valid case file"),
+    "regress reference of the wrong size": (["regress", "ipod-crop-air", "--refs", "wrong-refs"],
+                                            "reference.exr is 3x3, but case ipod-crop-air needs 32x24"),
+    "regress negative seed": (["regress", "--seed", "-1", "--refs", "refs"], "a seed is a whole number"),
+    "regress out into the references": (["regress", "ipod-crop-air", "--refs", "refs", "--out", "refs"],
+                                        "it holds regression references"),
+    "regress out into a user folder": (["regress", "ipod-crop-air", "--refs", "refs", "--out", "userfiles"],
+                                       "holds files vcsim did not write"),
+    "regress junit onto an existing file": (["regress", "ipod-crop-air", "--refs", "refs", "--junit", "existing.xml"],
+                                            "existing.xml exists (use --force"),
+    "regress junit onto a user's xml": (["regress", "ipod-crop-air", "--refs", "refs", "--junit", "mine.xml",
+                                         "--force"], "mine.xml was not written by vcsim as a JUnit report"),
+    "regress junit onto a case.json": (["regress", "ipod-crop-air", "--refs", "refs", "--junit",
+                                        "refs/ipod-crop-air/case.json", "--force"], "give it the .xml suffix"),
+    "regress junit into the references": (["regress", "ipod-crop-air", "--refs", "refs", "--junit",
+                                           "refs/ipod-crop-air/variance.xml", "--force"],
+                                          "lies in the regression references"),
+    "regress update into a folder it cannot write": (["regress", "ipod-crop-air", "--update", "--refs", "/proc"],
+                                                     "not writable"),
+    "regress update with junit": (["regress", "--update", "--refs", "refs", "--junit", "j.xml"], "takes no --junit"),
+    "regress unknown variant": (["regress", "--refs", "refs", "--variant", "nosuch"], "unknown Mitsuba variant"),
     # ---- figure ----
-    "unknown figure": ["figure", "nosuch", "--out", "f"],
-    "figure into the current folder": ["figure", "mtf", "--out", "."],
-    "figure into a missing parent": ["figure", "mtf", "--out", "missing/sub"],
-    "figure of an unknown config": ["figure", "mtf", "--config", "nosuch", "--out", "f", "--scheduler", "inline"],
-    "figure into a user folder": ["figure", "mtf", "--out", "userfiles"],
+    "unknown figure": (["figure", "nosuch", "--out", "f"], "unknown figure 'nosuch'"),
+    "figure into the current folder": (["figure", "mtf", "--out", "."], "it is the current directory"),
+    "figure into a missing parent": (["figure", "mtf", "--out", "missing/sub"], "folder missing does not exist"),
+    "figure of an unknown config": (["figure", "tradeoff", "--config", "nosuch", "--out", "f", "--scheduler",
+                                     "inline"], "unknown preset or missing config file 'nosuch'"),
+    "figure into a user folder": (["figure", "mtf", "--out", "userfiles"], "holds files vcsim did not write"),
+    "figure scheduler without a sweep": (["figure", "mtf", "--scheduler", "inline", "--out", "f"],
+                                         "figure mtf makes no sweep"),
+    "figure quick replacing the panel": (["figure", "methods", "--quick", "--set", "panel.width_px=100", "--out", "f"],
+                                         "figure methods sets panel.width_px itself with --quick"),
+    "figure replacing a key it sets": (["figure", "conditioning", "--set", "eye.pupil_mm=4", "--out", "f"],
+                                       "figure conditioning sets eye.pupil_mm itself"),
+    "figure all failing on a late figure's config": (["figure", "all", "--set", "spacer.gap_mm=5000", "--out", "f"],
+                                                     "spacer.gap_mm = 5000 mm is beyond"),
+    "figure with a projection beyond memory": (["figure", "off-axis", "--set", "eye.pupil_mm=90", "--set",
+                                                "panel.width_px=12800", "--set", "panel.height_px=12800", "--out", "f"],
+                                               "the projection matrix (at least"),
     # ---- bench ----
-    "bench solve huge size": ["bench", "solve", "--sizes", "100000"],
-    "bench solve zero size": ["bench", "solve", "--sizes", "0"],
-    "bench solve zero repeats": ["bench", "solve", "--repeats", "0"],
-    "bench operator zero repeats": ["bench", "operator", "--repeats", "0"],
-    "bench operator unknown config": ["bench", "operator", "nosuch"],
-    "bench render negative seed": ["bench", "render", "--seed", "-1"],
-    "bench render into the current folder": ["bench", "render", "--out", "."],
-    "bench eye zero repeats": ["bench", "eye", "--repeats", "0"],
-    "bench eye into the current folder": ["bench", "eye", "--out", "."],
-    "bench eye negative seed": ["bench", "eye", "--seed", "-1"],
+    "bench solve huge size": (["bench", "solve", "--sizes", "100000"], "the projection matrix (at least"),
+    "bench solve zero size": (["bench", "solve", "--sizes", "0"], "--sizes: expected a whole number >= 1"),
+    "bench solve one pinhole": (["bench", "solve", "--sizes", "64", "1"], "is 0x0 of its 1x1 cells, too small"),
+    "bench solve zero repeats": (["bench", "solve", "--repeats", "0"], "--repeats: expected a whole number"),
+    "bench operator zero repeats": (["bench", "operator", "--repeats", "0"], "--repeats: expected a whole number"),
+    "bench operator unknown config": (["bench", "operator", "nosuch"], "unknown preset or missing config file"),
+    "bench render negative seed": (["bench", "render", "--seed", "-1"], "a seed is a whole number"),
+    "bench render into the current folder": (["bench", "render", "--out", "."], "it is the current directory"),
+    "bench eye zero repeats": (["bench", "eye", "--repeats", "0"], "--repeats: expected a whole number"),
+    "bench eye into the current folder": (["bench", "eye", "--out", "."], "it is the current directory"),
+    "bench eye negative seed": (["bench", "eye", "--seed", "-1"], "a seed is a whole number"),
     # ---- config ----
-    "config output exists": ["config", *IPOD, "-o", "existing.exr"],
+    "config output exists": (["config", *IPOD, "-o", "existing.toml"], "existing.toml exists (use --force"),
+    "config onto a user's toml": (["config", *IPOD, "-o", "mine.toml", "--force"],
+                                  "mine.toml was not written by vcsim as a TOML config"),
+    "config onto a text file": (["config", *IPOD, "-o", "mine.txt", "--force"], "give it the .toml suffix"),
+    "config onto its own input": (["config", "small.toml", "-o", "small.toml", "--force"], "also an input"),
 }
 
 
 def _scratch(root: Path) -> None:
-    """The files the cases refer to."""
+    """The files the cases refer to: the user's own files of every type vcsim writes, vcsim's own
+    earlier output (and copies of it the user changed), configs with bad values, references."""
+    import OpenEXR
+    from PIL import Image
+
+    from vcsim.imageio import write_png
     cfg = load_config("ipod-touch4")
     rng = np.random.default_rng(0)
     write_exr(root / "pattern.exr", rng.random((cfg.panel.height_px, cfg.panel.width_px)))
+    (root / "link.exr").symlink_to("pattern.exr")
     write_exr(root / "small.exr", rng.random((80, 100)))
     write_exr(root / "nan.exr", np.full((cfg.panel.height_px, cfg.panel.width_px), np.nan))
     write_exr(root / "bright.exr", np.full((cfg.panel.height_px, cfg.panel.width_px), 2.0))
     write_exr(root / "existing.exr", np.zeros((4, 4)))
+    (root / "existing.xml").write_text("<testsuites/>\n")
+    (root / "existing.toml").write_text("a = 1\n")
     (root / "corrupt.exr").write_bytes(b"\x76\x2f\x31\x01 not really an exr")
     (root / "pattern.tiff").write_bytes(b"II*\x00")
     (root / "binary.toml").write_bytes(bytes(range(256)))
     (root / "broken.toml").write_text("[panel\npitch_mm = ")
-    (root / "small.toml").write_text(load_config("ipod-touch4", SMALL[1::2]).to_toml())
-    from vcsim.imageio import write_png
+    small = load_config("ipod-touch4", SMALL[1::2]).to_toml()
+    (root / "small.toml").write_text(small)
+    (root / "cfg.exr").write_text(small)                     # a config named like an image
+    (root / "nan-width.toml").write_text(small.replace("width_px = 100", "width_px = nan"))
+    (root / "table-name.toml").write_text(small.replace('name = "ipod-touch4"', "name = { first = 1 }"))
+    with OpenEXR.File({"type": OpenEXR.scanlineimage}, {"Y": np.zeros((4, 4), np.float32)}) as exr:
+        exr.write(str(root / "their.exr"))                   # the user's own files, of vcsim's types
+    Image.fromarray(np.zeros((4, 4), np.uint8)).save(root / "their.png")
+    (root / "mine.xml").write_text('<?xml version="1.0"?>\n<scene version="3.0.0"/>\n')
+    (root / "mine.toml").write_text("# my display\n" + small)
+    (root / "mine.txt").write_text("my notes")
     write_png(root / "target.png", np.zeros((10, 10)))
-    lens = ('[[eye.surface]]\nradius_mm = inf\nthickness_mm = 1.0\nindex = 1.0\nis_stop = true\n'
+    lens = ('[[eye.surface]]\nradius_mm = inf\nthickness_mm = 1.0\nindex = 1.0\nis_stop = {stop}\n'
             '[[eye.surface]]\nradius_mm = {r1}\nthickness_mm = 5.0\nindex = {n}\n'
             '[[eye.surface]]\nradius_mm = -20.0\nthickness_mm = 40.0\nindex = 1.0\n'
-            '[[eye.surface]]\nradius_mm = inf\nthickness_mm = 0.0\nindex = 1.0\n')
+            '[[eye.surface]]\nradius_mm = inf\nthickness_mm = 0.0\n{image}')
     base = load_config("ipod-touch4").to_toml().replace('model = "thin-lens"', 'model = "schematic"')
     base = "\n".join(line for line in base.splitlines() if not line.startswith("focus_mm"))
-    (root / "tiny-lens.toml").write_text(base + "\n" + lens.format(r1=1.0, n=1.5))
-    (root / "tir-lens.toml").write_text(base + "\n" + lens.format(r1=4.0, n=3.9))
-    (root / "odd-lens.toml").write_text(base + "\n" + lens.format(r1=20.0, n=1.5) + "colour = 1\n")
+    for name, options in {"tiny-lens": {"r1": 1.0}, "tir-lens": {"r1": 4.0, "n": 3.9},
+                          "odd-lens": {"image": "colour = 1\n"}, "stopless-lens": {"stop": "false"},
+                          "image-glass-lens": {"image": 'material = "N-BK7"\n'}}.items():
+        values = {"stop": "true", "r1": 20.0, "n": 1.5, "image": "", **options}
+        (root / f"{name}.toml").write_text(base + "\n" + lens.format(**values))
     (root / "adir").mkdir()
+    (root / "adir.exr").mkdir()
     (root / "userfiles").mkdir()
     (root / "userfiles" / "thesis.tex").write_text("my own work")
     assert main(["demo", "small.toml", "--out", "earlier"]) == 0
-    shutil.copytree(root / "earlier", root / "tampered")
+    for name in ("tampered", "with-subfolder", "edited", "earlier-config"):
+        shutil.copytree(root / "earlier", root / name)
     (root / "tampered" / "notes.txt").write_text("mine")
+    (root / "with-subfolder" / "mine").mkdir()
+    (root / "edited" / "metrics.json").write_text("{}")
+    shutil.copy(root / "small.toml", root / "earlier-config" / "small.toml")
     repo_refs = Path(__file__).resolve().parents[1] / "validation" / "refs"
     shutil.copytree(repo_refs, root / "refs")
     shutil.copytree(repo_refs, root / "corrupt-refs")
@@ -226,8 +420,10 @@ def _scratch(root: Path) -> None:
 
 
 def _snapshot(root: Path) -> dict:
-    return {p.relative_to(root).as_posix(): (p.is_dir(), p.stat().st_size if p.is_file() else 0,
-                                             p.stat().st_mtime_ns, p.stat().st_mode)
+    """Every entry: kind, mode, and for files size, modification time and content. (A folder's own
+    modification time moves when a claim's staging folder comes and goes, with nothing left.)"""
+    return {p.relative_to(root).as_posix(): (p.is_dir(), p.is_symlink(), p.lstat().st_mode) + (
+        (p.stat().st_size, p.stat().st_mtime_ns, p.read_bytes()) if p.is_file() and not p.is_symlink() else ())
             for p in root.rglob("*")}
 
 
@@ -244,12 +440,13 @@ def scratch(tmp_path_factory):
     return root
 
 
-def test_there_are_at_least_sixty_cases():
-    assert len(CASES) >= 60
+def test_every_row_names_a_reason():
+    assert len(CASES) >= 200 and all(len(reason) >= 8 for _, reason in CASES.values())
 
 
-@pytest.mark.parametrize("argv", CASES.values(), ids=CASES.keys())
-def test_bad_input_is_one_line_exit_2_and_changes_nothing(argv, scratch, monkeypatch, capsys):
+@pytest.mark.parametrize("argv, reason", CASES.values(), ids=CASES.keys())
+def test_bad_input_is_one_line_exit_2_with_its_reason_and_changes_nothing(argv, reason, scratch, monkeypatch,
+                                                                         capsys):
     monkeypatch.chdir(scratch)
     before = _snapshot(scratch)
     try:
@@ -260,7 +457,7 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(argv, scratch, monkeyp
     lines = captured.err.strip().splitlines()
     assert status == 2, f"exit {status}; stderr: {captured.err!r}"
     assert len(lines) == 1 and lines[0].startswith("vcsim: error:"), captured.err
-    assert "Traceback" not in captured.err
+    assert reason in lines[0], f"the message does not give the reason {reason!r}: {lines[0]}"
     assert _snapshot(scratch) == before, "a refused command changed the folder"
 
 

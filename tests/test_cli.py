@@ -125,7 +125,7 @@ def test_demo_writes_images_and_metrics(tmp_path, capsys):
 
 
 def test_bench_solve_prints_side_by_side_rows(capsys):
-    code, out, _ = run(capsys, "bench", "solve", "--sizes", "8", "--repeats", "1", "--json")
+    code, out, _ = run(capsys, "bench", "solve", "--sizes", "24", "--repeats", "1", "--json")
     rows = json.loads(out)
     assert code == 0
     assert [r["pipeline"] for r in rows] == ["seed", "analytic_lbfgsb", "fast", "fast_to_seed_psnr"]
@@ -141,3 +141,94 @@ def test_bench_operator_prints_medians_and_ratios(capsys):
     assert row["stored"] == LightFieldProjection(load_config("ipod-touch4", SMALL[1::2])).matrix.nnz
     assert (row["optics"], wave["optics"]) == ("none", "wave") and "scipy_apply_s" not in wave
     assert wave["build_vs_geometric"] == wave["build_s"] / row["build_s"]
+
+
+# ---- one line on stderr, whatever goes wrong -----------------------------------------------------
+
+def test_warnings_never_precede_an_error_and_show_once_on_success(capsys, monkeypatch):
+    """A NumPy RuntimeWarning before a refusal is not printed (the one error line is); on success
+    each distinct warning is one ``vcsim: warning:`` line."""
+    import vcsim.cli
+
+    def warns_then(fails):
+        def command(args):
+            np.log(np.zeros(2))                      # RuntimeWarning: divide by zero, twice alike
+            np.log(np.zeros(2))
+            if fails:
+                raise vcsim.cli.VcsimError("a refusal")
+        return command
+    for fails, status in ((True, 2), (False, 0)):
+        monkeypatch.setattr(vcsim.cli, "cmd_info", warns_then(fails))
+        code, _, err = run(capsys, "info", "ipod-touch4")
+        assert code == status
+        expected = (["vcsim: error: a refusal"] if fails else
+                    ["vcsim: warning: RuntimeWarning: divide by zero encountered in log"])
+        assert err.strip().splitlines() == expected
+
+
+def test_a_bug_is_one_line_and_exit_70_not_a_traceback(capsys, monkeypatch):
+    import vcsim.cli
+
+    def broken(args):
+        raise KeyError("eye.focus_mm")
+    monkeypatch.setattr(vcsim.cli, "cmd_info", broken)
+    code, _, err = run(capsys, "info", "ipod-touch4")
+    assert code == 70 and err.strip().splitlines() == [
+        "vcsim: internal error: KeyError: 'eye.focus_mm' (a bug in vcsim; rerun with VCSIM_DEBUG=1 for the traceback)"]
+
+
+def test_a_deleted_working_directory_is_named(tmp_path, monkeypatch, capsys):
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    gone.rmdir()
+    code, _, err = run(capsys, "demo", "--out", "d")
+    monkeypatch.chdir(tmp_path)
+    assert code == 2 and err.strip() == ("vcsim: error: the current directory no longer exists (deleted or moved); "
+                                         "cd into an existing folder")
+
+
+def test_ctrl_c_in_a_sweep_is_one_line(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group, Dask's workers too: only vcsim answers."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    proc = subprocess.Popen([sys.executable, "-m", "vcsim.cli", "figure", "tradeoff", "--out", "f"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(4)
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < deadline:      # the workers may still be starting
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(2)
+    err = proc.stderr.read()
+    assert proc.wait(timeout=30) == 130 and err == "vcsim: interrupted\n", err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_full_disk_under_junit_writes_nothing(tmp_path, monkeypatch, capsys):
+    """The JUnit file is written last; when it cannot be, the diagnostics it describes go too."""
+    import shutil
+    from pathlib import Path
+
+    import vcsim.junit
+    refs = Path(__file__).resolve().parents[1] / "validation" / "refs"
+    shutil.copytree(refs / "ipod-crop-air", tmp_path / "refs" / "ipod-crop-air")
+    write_exr(tmp_path / "refs" / "ipod-crop-air" / "reference.exr",
+              1.05 * read_image(refs / "ipod-crop-air" / "reference.exr"))       # fails: diagnostics written
+
+    class Full:
+        def __init__(self, path):
+            self.path = path
+
+        def __enter__(self):
+            raise OSError(28, "No space left on device", str(self.path))
+
+        def __exit__(self, *exc):
+            return False
+    monkeypatch.setattr(vcsim.junit, "atomic_file", Full)
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(capsys, "regress", "ipod-crop-air", "--refs", "refs", "--junit", "j.xml", "--out", "diag")
+    assert code == 2 and err.strip() == "vcsim: error: cannot write j.xml: No space left on device"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["refs"]

@@ -121,3 +121,16 @@ def test_cropped_keeps_the_optics_and_cuts_the_panel_to_whole_pinholes():
         "eye.offset_x_mm=3", "panel.width_px=50", "panel.height_px=50"])             # square by default
     with pytest.raises(VcsimError, match="panel.width_px must be >= 1"):
         ipod.cropped(0)
+
+
+def test_a_utf8_bom_config_loads_like_the_same_file_without(tmp_path):
+    text = load_config("ipod-touch4").to_toml()
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + text.encode())
+    (tmp_path / "plain.toml").write_text(text)
+    assert load_config(str(tmp_path / "bom.toml")) == load_config(str(tmp_path / "plain.toml"))
+
+
+def test_memory_estimates_beyond_any_float_are_said_in_words():
+    from vcsim.memory import format_bytes
+    assert format_bytes(float("inf")) == "more bytes than any machine has"
+    assert format_bytes(3 * 2**40) == "3 TiB" and format_bytes(5 * 2**50) == "5 PiB"

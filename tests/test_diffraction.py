@@ -160,3 +160,18 @@ def test_geometric_default_is_untouched():
     assert LightFieldProjection(cfg).wave is None
     again = load_config("ipod-touch4", CROP + ["optics.diffraction=wave"])
     assert again.optics.diffraction == "wave" and again.to_dict()["optics"] == {"diffraction": "wave"}
+
+
+def test_the_kronecker_non_zero_bound_does_not_overflow():
+    """The bound on the explicit matrix is summed in int64: int32 row pointers of 2 terms whose
+    products pass 2^31 (a 2560^2-pixel tablet's are ~1e9 each) give the exact sum, not a wrapped one."""
+    h = w = 2
+    per_term = 60_000
+    ay = np.arange(0, 2 * h + 1, dtype=np.int32) * np.int32(per_term // h)      # R = 2 terms of h rows
+    ax = np.arange(0, 2 * w + 1, dtype=np.int32) * np.int32(per_term // w)
+    assert projection.kronecker_nnz_bound(ay, ax, h, w) == 2 * per_term**2 > 2**31
+    P = LightFieldProjection(load_config("ipod-touch4", ["panel.width_px=100", "panel.height_px=80",
+                                                         "optics.diffraction=wave"]))
+    terms = P._terms
+    assert terms.nnz_bound == sum(terms.ay[r * 16:(r + 1) * 16].nnz * terms.ax[r * 20:(r + 1) * 20].nnz
+                                  for r in range(terms.terms))

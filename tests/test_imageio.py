@@ -5,7 +5,7 @@ import pytest
 
 from vcsim.errors import VcsimError
 from vcsim.imageio import check_radiance, linear_to_srgb, read_image, srgb_to_linear, write_exr, write_png
-from vcsim.outputs import claim_files
+from vcsim.outputs import Outputs, is_marked
 
 
 def test_exr_round_trip_is_exact_in_float32(tmp_path, rng):
@@ -21,16 +21,26 @@ def test_png_is_srgb_encoded_and_decoded(tmp_path, rng):
     np.testing.assert_allclose(srgb_to_linear(linear_to_srgb(image)), image, atol=1e-12)
 
 
-def test_writes_are_atomic_and_claims_refuse_overwrites(tmp_path):
-    """A write goes to a temporary sibling renamed into place; claiming refuses an existing file
-    without force, and with force only a regular file."""
+def test_writes_are_atomic_marked_and_claims_refuse_overwrites(tmp_path):
+    """A write goes to a temporary sibling renamed into place and carries vcsim's mark; claiming
+    refuses an existing file without force, and with force accepts vcsim's own."""
     path = write_exr(tmp_path / "a.exr", np.zeros((2, 2)))
+    assert is_marked(path, "exr") and is_marked(write_png(tmp_path / "a.png", np.zeros((2, 2))), "png")
     with pytest.raises(VcsimError, match="--force"):
-        claim_files([path], force=False)
-    claim_files([path], force=True)
-    write_exr(path, np.ones((2, 2)))
+        Outputs(force=False).file(path, "exr")
+    with Outputs(force=True) as out:
+        write_exr(out.file(path, "exr"), np.ones((2, 2)))
     assert read_image(path).max() == 1
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr"]      # no temporary left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr", "a.png"]      # no temporary left
+
+
+def test_a_one_bit_png_and_a_folder_as_an_image(tmp_path):
+    """A 1-bit PNG reads as black and white (not "Invalid integer data type 'b'"); a folder is named one."""
+    from PIL import Image
+    Image.fromarray(np.array([[True, False]])).save(tmp_path / "bits.png")
+    np.testing.assert_array_equal(read_image(tmp_path / "bits.png"), [[1.0, 0.0]])
+    with pytest.raises(VcsimError, match="is a folder"):
+        read_image(tmp_path)
 
 
 def test_bad_images_are_refused(tmp_path):

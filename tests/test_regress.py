@@ -9,7 +9,15 @@ import pytest
 from vcsim.cli import main
 from vcsim.config import load_config
 from vcsim.imageio import read_image, write_exr
-from vcsim.regress import CASES, case_config, load_reference, mask_shifted, prove, run_regression
+from vcsim.regress import (
+    CASES,
+    case_config,
+    load_reference,
+    mask_shifted,
+    prove,
+    run_regression,
+    write_regression_junit,
+)
 
 REFS = Path(__file__).parent.parent / "validation" / "refs"
 
@@ -68,7 +76,9 @@ def test_junit_has_one_case_per_regression_case_and_marks_the_failing_one(tmp_pa
     name = "ipod-crop-acrylic-offaxis"
     write_exr(broken / name / "reference.exr", 1.02 * read_image(REFS / name / "reference.exr"))
     junit = tmp_path / "regress.xml"
-    results = run_regression(broken, tmp_path / "out", names=["ipod-crop-air", name], progress=False, junit=junit)
+    (tmp_path / "out").mkdir()
+    results = run_regression(broken, tmp_path / "out", names=["ipod-crop-air", name], progress=False)
+    write_regression_junit(junit, results, seed=0, refs=broken, diagnostics=tmp_path / "out")
     suite = ET.parse(junit).getroot().find("testsuite")
     cases = {c.get("name"): c for c in suite.iter("testcase")}
     assert (suite.get("tests"), suite.get("failures")) == ("2", "1") and set(cases) == set(results)

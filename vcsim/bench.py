@@ -29,6 +29,7 @@ from vcsim.config import DisplayConfig, apply_overrides, from_dict, load_config
 from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.raysampled import sampled_projection
 from vcsim.report import with_diffraction
+from vcsim.solvers.chromatic import colour_target, projection_for
 from vcsim.solvers.lightfield import scaled_target, solve_fast, solve_lbfgsb
 from vcsim.targets import make_target
 
@@ -41,10 +42,21 @@ def _timed(fn):
 
 def bench_solve(config: str = "ipod-touch4", overrides=(), sizes=(64, 128, 256),
                 target: str = "camera", repeats: int = 3, progress: bool = True) -> list[dict]:
-    """Rows of {pinholes, pipeline, build_s, solve_s, total_s, ratio, psnr_db, iterations}."""
+    """Rows of {pinholes, pipeline, build_s, solve_s, total_s, ratio, psnr_db, iterations}.
+
+    Every size is checked first (an interior large enough to judge, :func:`judged_cells`; the
+    operator's memory, :func:`vcsim.projection.require_memory`), so a bad one fails before the
+    others have run.
+    """
+    from vcsim.projection import require_memory
+    base = load_config(config, list(overrides))
+    displays = [base.cropped(n) for n in sizes]
+    for cfg in displays:
+        require_memory(cfg)
+        judged_cells(cfg)
     rows = []
-    for n in sizes:
-        rows += _bench_solve_size(load_config(config, list(overrides)).cropped(n), target, repeats, progress)
+    for cfg in displays:
+        rows += _bench_solve_size(cfg, target, repeats, progress)
     return rows
 
 
@@ -512,10 +524,9 @@ def format_render_table(result: dict) -> str:
 
 
 def write_bench_render(out, result: dict) -> list:
-    """Write :data:`RENDER_OUTPUTS` into ``out`` (each to a temporary name first, then moved)."""
+    """Write :data:`RENDER_OUTPUTS` into ``out`` (the CLI's staged folder)."""
     import csv
     import json
-    import os
     from pathlib import Path
 
     from vcsim.figures.common import plt
@@ -568,23 +579,18 @@ def write_bench_render(out, result: dict) -> list:
     ax2.legend(fontsize=7)
     fig2.tight_layout()
 
-    staged = {name: out / f".{name}.tmp" for name in RENDER_OUTPUTS}
     try:
-        fig.savefig(staged["bench_render.png"], dpi=120, format="png", bbox_inches="tight")
-        fig2.savefig(staged["noise_vs_samples.png"], dpi=120, format="png", bbox_inches="tight")
-        with staged["bench_render.csv"].open("w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(RENDER_CSV_COLUMNS)
-            for r in rows:
-                writer.writerow(["" if r[c] is None else r[c] for c in RENDER_CSV_COLUMNS])
-        staged["bench_render.json"].write_text(json.dumps(result, indent=2) + "\n")
-        for name, path in staged.items():
-            os.replace(path, out / name)
+        fig.savefig(out / "bench_render.png", dpi=120, format="png", bbox_inches="tight")
+        fig2.savefig(out / "noise_vs_samples.png", dpi=120, format="png", bbox_inches="tight")
     finally:
         plt.close(fig)
         plt.close(fig2)
-        for path in staged.values():
-            path.unlink(missing_ok=True)
+    with (out / "bench_render.csv").open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(RENDER_CSV_COLUMNS)
+        for r in rows:
+            writer.writerow(["" if r[c] is None else r[c] for c in RENDER_CSV_COLUMNS])
+    (out / "bench_render.json").write_text(json.dumps(result, indent=2) + "\n")
     return [out / name for name in RENDER_OUTPUTS]
 
 
@@ -622,15 +628,15 @@ def bench_eye(config: str = "ipod-touch4", overrides=(), *, repeats: int = 3, se
     rows, models = [], {}
     for name, sets in EYE_MODELS.items():
         full = load_config(config, list(overrides) + sets)
-        target = make_target("camera", full.lightfield_width, full.lightfield_height)
-        build = _median_time(partial(LightFieldProjection, full), repeats)
-        P = LightFieldProjection(full)
+        target = colour_target(full, make_target("camera", full.lightfield_width, full.lightfield_height))
+        build = _median_time(partial(projection_for, full), repeats)
+        P = projection_for(full)                  # per colour channel for a chromatic eye
         solve_s = statistics.median(solve(P, target).seconds for _ in range(repeats))
         bar.update()
         crop = full.cropped(*EYE_CROP)
-        Pc = LightFieldProjection(crop)
+        Pc = projection_for(crop)
         mask = judged_cells(Pc)
-        pattern = solve(Pc, make_target("camera", *EYE_CROP)).pattern.astype(np.float32)
+        pattern = solve(Pc, colour_target(crop, make_target("camera", *EYE_CROP))).pattern.astype(np.float32)
         white = np.ones(Pc.pattern_shape, np.float32)
         exact = render_perceived(crop, pattern, samples=EYE_PLAN["reference"], seed=seed, variant=variant,
                                  progress=False)

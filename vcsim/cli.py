@@ -7,7 +7,10 @@ claimed (:mod:`vcsim.outputs`) before any work starts.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +18,7 @@ import numpy as np
 from vcsim import __version__
 from vcsim.config import PRESETS, VISIBLE_NM, DisplayConfig, load_config
 from vcsim.errors import VcsimError, one_line
-from vcsim.outputs import claim_files, claim_folder, claim_into_folder, json_text, staged_files, terminate_on_sigterm
+from vcsim.outputs import Outputs, json_text, public_path, terminate_on_sigterm
 
 REFS = Path("validation/refs")     # the regression references: never an output folder
 
@@ -70,6 +73,24 @@ def _number(text: str) -> float:
 
 def _config(args) -> DisplayConfig:
     return load_config(args.config, args.set)
+
+
+_INPUT_OPTIONS = ("config", "configs", "pattern", "target", "texture_from")
+
+
+def _outputs(args, protected=(REFS,)) -> Outputs:
+    """This command's outputs, checked against its inputs (never replaced) and the references."""
+    inputs = []
+    for name in _INPUT_OPTIONS:
+        value = getattr(args, name, None)
+        inputs += value if isinstance(value, list) else [value]
+    return Outputs(force=getattr(args, "force", False), inputs=[v for v in inputs if v is not None],
+                   protected=protected)
+
+
+def _print_notes(out: Outputs) -> None:
+    for note in out.notes:
+        print(f"note: {note}")
 
 
 def _add_config(parser: argparse.ArgumentParser, optional: bool = False) -> None:
@@ -130,16 +151,15 @@ def cmd_info(args) -> None:
 
 
 def cmd_config(args) -> None:
-    from vcsim.outputs import atomic_file
+    from vcsim.outputs import marked
     cfg = _config(args)
     text = cfg.to_toml()
     if not args.output:
         print(text, end="")
         return
-    (output,) = claim_files([args.output], args.force, inputs=[args.config])
-    with atomic_file(output) as temporary:
-        temporary.write_text(text)
-    print(f"wrote {output}")
+    with _outputs(args) as out:
+        out.file(args.output, "toml").write_text(marked("toml", text))
+    print(f"wrote {args.output}")
 
 
 def _parse_info(sub) -> None:
@@ -161,7 +181,7 @@ def _wavelength(text: str) -> float:
     value = _number(text)
     lo, hi = VISIBLE_NM
     if not lo <= value <= hi:
-        raise argparse.ArgumentTypeError(f"a wavelength must be in {lo:g}-{hi:g} nm (visible), got {value:g}")
+        raise argparse.ArgumentTypeError(f"a wavelength must be in {lo:g}-{hi:g} nm (visible), got {value:.12g}")
     return value
 
 
@@ -190,13 +210,13 @@ def cmd_eye(args) -> None:
 
 def cmd_psf(args) -> None:
     from vcsim.eye_report import write_psf
-    out = claim_folder(args.out, args.force, protected=[REFS])
-    cfg = _config(args)
-    s = write_psf(cfg, out, args.wavelength_nm)
+    with _outputs(args) as out:
+        folder = out.folder(args.out)
+        s = write_psf(_config(args), folder, args.wavelength_nm)
     print(f"{s['eye']['model']} eye at {s['eye']['wavelength_nm']:g} nm: Strehl {s['strehl']:.4g}; "
           f"EE50 radius {s['ee50_radius_mm']['geometric']:.4g} mm (geometric) / "
           f"{s['ee50_radius_mm']['fourier']:.4g} mm (Fourier); Airy first zero {s['airy_first_zero_mm']:.4g} mm")
-    print(f"wrote {out}/ (psf_geometric.exr, psf_fourier.exr, PNGs, psf.png, psf.json)")
+    print(f"wrote {args.out}/ (psf_geometric.exr, psf_fourier.exr, PNGs, psf.png, psf.json)")
 
 
 def _parse_eye(sub) -> None:
@@ -218,32 +238,36 @@ def _parse_eye(sub) -> None:
 def cmd_forward(args) -> None:
     from vcsim.imageio import write_exr, write_png
     from vcsim.projection import LightFieldProjection
-    cfg = _config(args)
-    claim_files([args.out, args.png], args.force, inputs=[args.pattern])
-    pattern = _read_pattern(args.pattern, cfg)
-    perceived = LightFieldProjection(cfg).apply(pattern).astype(np.float64)
-    write_exr(args.out, perceived)
-    if args.png:
-        write_png(args.png, perceived)
-    print(f"wrote {args.out} ({perceived.shape[1]}x{perceived.shape[0]})")
+    with _outputs(args) as out:
+        exr, png = out.file(args.out, "exr"), args.png and out.file(args.png, "png")
+        cfg = _config(args)
+        pattern = _read_pattern(args.pattern, cfg)
+        perceived = LightFieldProjection(cfg).apply(pattern).astype(np.float64)
+        write_exr(exr, perceived)
+        if png:
+            write_png(png, perceived)
+    print(f"wrote {args.out} ({perceived.shape[1]}x{perceived.shape[0]})" + (f" and {args.png}" if args.png else ""))
 
 
 def cmd_solve(args) -> None:
     from vcsim.imageio import write_exr
     from vcsim.report import solve_method
-    cfg = _config(args)
     stem = Path(args.out).with_suffix("")
     layer_paths = [f"{stem}.layer{i + 1}.exr" for i in range(args.layers)] if args.method == "multilayer" else []
-    claim_files([args.out, args.perceived, *layer_paths], args.force, inputs=[args.target])
-    target = _read_target(args.target, cfg, args.resize)
-    outcome = solve_method(cfg, target, args.method, bias=args.bias, layers=args.layers, virtual=args.virtual,
-                           partition=args.partition, threshold=args.threshold, snr=args.snr,
-                           iterations=args.iterations, negative_light=args.negative_light, progress=True)
-    for path, layer in zip(layer_paths, outcome.layers):
-        write_exr(path, layer)
-    write_exr(args.out, outcome.pattern)
-    if args.perceived:
-        write_exr(args.perceived, outcome.perceived)
+    with _outputs(args) as out:
+        pattern_path = out.file(args.out, "exr")
+        perceived_path = args.perceived and out.file(args.perceived, "exr")
+        layer_files = [out.file(path, "exr") for path in layer_paths]
+        cfg = _config(args)
+        target = _read_target(args.target, cfg, args.resize)
+        outcome = solve_method(cfg, target, args.method, bias=args.bias, layers=args.layers, virtual=args.virtual,
+                               partition=args.partition, threshold=args.threshold, snr=args.snr,
+                               iterations=args.iterations, negative_light=args.negative_light, progress=True)
+        for path, layer in zip(layer_files, outcome.layers):
+            write_exr(path, layer)
+        write_exr(pattern_path, outcome.pattern)
+        if perceived_path:
+            write_exr(perceived_path, outcome.perceived)
     report = outcome.report
     if args.json:
         print(json_text(report))
@@ -311,13 +335,14 @@ def _parse_solve(sub) -> None:
 
 def cmd_demo(args) -> None:
     from vcsim.report import write_demo
-    out = claim_folder(args.out, args.force, protected=[REFS])
-    cfg = _config(args)
-    summary = write_demo(cfg, args.target, out, bias=args.bias)
+    with _outputs(args) as out:
+        folder = out.folder(args.out)
+        summary = write_demo(_config(args), args.target, folder, bias=args.bias)
     for key in ("prefiltered", "uncorrected"):
         row = summary[key]
         print(f"{key:<12} PSNR {row['psnr_db']:6.2f} dB  contrast {row['contrast']:.3f}  SSIM {row['ssim']:.3f}")
-    print(f"wrote {out}/ (pattern.exr, perceived.exr, side_by_side.png, metrics.json)")
+    print(f"wrote {args.out}/ (pattern.exr, perceived.exr, side_by_side.png, metrics.json)")
+    _print_notes(out)
 
 
 def _parse_demo(sub) -> None:
@@ -332,10 +357,22 @@ def _parse_demo(sub) -> None:
 
 # ---- Mitsuba: scene / render / validate ------------------------------------------------------
 
+def _variant(text: str) -> str:
+    """A Mitsuba variant vcsim renders with (:data:`vcsim.render.VARIANTS`)."""
+    from vcsim.render import VARIANTS
+    if text not in VARIANTS:
+        raise argparse.ArgumentTypeError(f"unknown Mitsuba variant {text!r} (known: {', '.join(VARIANTS)})")
+    return text
+
+
+def _add_variant(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--variant", type=_variant, default=None,
+                        help="Mitsuba variant: llvm_ad_rgb (CPU default), cuda_ad_rgb (GPU default), scalar_rgb")
+
+
 def _add_render_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=_seed, default=0, help="render seed (default 0); same seed, same image")
-    parser.add_argument("--variant", default=None,
-                        help="Mitsuba variant: llvm_ad_rgb (CPU default), cuda_ad_rgb (GPU default), scalar_rgb")
+    _add_variant(parser)
     parser.add_argument("--film-px-per-cell", type=_count, default=3,
                         help="film pixels per light-field cell on the display plane (default 3)")
 
@@ -348,29 +385,30 @@ def _add_passes(parser: argparse.ArgumentParser) -> None:
 def cmd_scene(args) -> None:
     from vcsim.render.scene import scene_outputs, write_scene
     cfg = _config(args)
-    claim_files(scene_outputs(args.output, cfg, with_texture=bool(args.texture_from)), args.force,
-                inputs=[args.texture_from])
-    pattern = _read_pattern(args.texture_from, cfg) if args.texture_from else None
-    written = write_scene(Path(args.output), cfg, pattern=pattern, conventional=args.conventional,
-                          film_px_per_cell=args.film_px_per_cell, spp=args.spp)
-    print(f"wrote {', '.join(map(str, written))}")
+    files = scene_outputs(args.output, cfg, with_texture=bool(args.texture_from), conventional=args.conventional)
+    with _outputs(args) as out:
+        staged = [out.file(path, kind) for path, kind in files]
+        pattern = _read_pattern(args.texture_from, cfg) if args.texture_from else None
+        write_scene(staged[0], cfg, pattern=pattern, conventional=args.conventional,
+                    film_px_per_cell=args.film_px_per_cell, spp=args.spp)
+    print(f"wrote {', '.join(str(path) for path, _ in files)}")
 
 
 def cmd_render(args) -> None:
     from vcsim.imageio import write_exr
     from vcsim.render.photo import render_photograph
-    cfg = _config(args)
     stem = Path(args.output).with_suffix("")
     perceived_path = args.perceived or f"{stem}.perceived.exr"
     variance_path = args.variance or f"{stem}.variance.exr"
-    claim_files([args.output, perceived_path, variance_path], args.force, inputs=[args.pattern])
-    pattern = _read_pattern(args.pattern, cfg)
-    photo = render_photograph(cfg, pattern, spp=args.spp, seed=args.seed, passes=args.passes,
-                              conventional=args.conventional, film_px_per_cell=args.film_px_per_cell,
-                              variant=args.variant)
-    for path, image in ((args.output, photo.film), (perceived_path, photo.perceived),
-                        (variance_path, photo.variance)):
-        write_exr(path, image)
+    with _outputs(args) as out:
+        staged = [out.file(path, "exr") for path in (args.output, perceived_path, variance_path)]
+        cfg = _config(args)
+        pattern = _read_pattern(args.pattern, cfg)
+        photo = render_photograph(cfg, pattern, spp=args.spp, seed=args.seed, passes=args.passes,
+                                  conventional=args.conventional, film_px_per_cell=args.film_px_per_cell,
+                                  variant=args.variant)
+        for path, image in zip(staged, (photo.film, photo.perceived, photo.variance)):
+            write_exr(path, image)
     noise = float(np.sqrt(np.median(photo.variance)))
     print(f"rendered {photo.film.shape[1]}x{photo.film.shape[0]} at {photo.spp} spp in {photo.seconds:.1f} s "
           f"({photo.variant}); median cell noise {noise:.4f}")
@@ -378,15 +416,19 @@ def cmd_render(args) -> None:
 
 
 def cmd_validate(args) -> None:
-    from vcsim.validate import CASES, run_validation, write_validation
-    out = claim_folder(args.out, args.force, protected=[REFS])
-    claim_files([args.junit], args.force)
-    cfg = _config(args)
-    target = _read_target(args.target, cfg, args.resize)
-    model = load_config(args.config, args.set + args.model_set) if args.model_set else None
-    run = run_validation(cfg, target, model=model, estimator=args.estimator, samples=args.samples, seed=args.seed,
-                         bias=args.bias, variant=args.variant, film_px_per_cell=args.film_px_per_cell)
-    write_validation(out, cfg, run, junit=args.junit)
+    from vcsim.validate import CASES, run_validation, write_validation, write_validation_junit
+    with _outputs(args) as out:
+        folder = out.folder(args.out)
+        junit = args.junit and out.file(args.junit, "junit")
+        cfg = _config(args)
+        target = _read_target(args.target, cfg, args.resize)
+        model = load_config(args.config, args.set + args.model_set) if args.model_set else None
+        run = run_validation(cfg, target, model=model, estimator=args.estimator, samples=args.samples,
+                             seed=args.seed, bias=args.bias, variant=args.variant,
+                             film_px_per_cell=args.film_px_per_cell)
+        written = write_validation(folder, cfg, run)
+        if junit:
+            write_validation_junit(junit, cfg, written)
     m = run["metrics"]
     print(f"{'':<14}{'rendered PSNR/SSIM':>20}{'predicted PSNR/SSIM':>21}{'agreement dB':>14}{'noise floor':>12}"
           f"{'beyond Sidak':>14}  verdict")
@@ -411,7 +453,9 @@ def cmd_validate(args) -> None:
               f"{c['agreement_psnr_db']:.2f} dB at the centre (noise floor {c['noise_floor_psnr_db']:.2f}), "
               f"{e['agreement_psnr_db']:.2f} dB at the edges (noise floor {e['noise_floor_psnr_db']:.2f})")
     _print_flags(m)
-    print(f"wrote {out}/ (report.html, metrics.json, EXR + PNG images)" + (f" and {args.junit}" if args.junit else ""))
+    print(f"wrote {args.out}/ (report.html, metrics.json, EXR + PNG images)"
+          + (f" and {args.junit}" if args.junit else ""))
+    _print_notes(out)
 
 
 def _parse_render(sub) -> None:
@@ -466,7 +510,13 @@ def cmd_regress(args) -> None:
     refs = Path(args.refs)
     names = regress.case_names(args.cases)
     if args.update:
-        for name in regress.update_references(refs, names, variant=args.variant):
+        if args.prove or args.junit:
+            other = "--prove" if args.prove else "--junit"
+            raise VcsimError(f"--update re-renders the references; it takes no {other}")
+        with Outputs() as out:             # the one writer of references; claimed before the renders
+            folders = {name: out.references(refs / name, regress.REFERENCE_FILES) for name in names}
+            regress.update_references(refs, folders, variant=args.variant)
+        for name in names:
             print(f"updated {refs / name}")
         return
     regress.check_references(refs, names)
@@ -480,17 +530,20 @@ def cmd_regress(args) -> None:
                   f"{r['calm_max_abs_global_z']:>9.2f}{s['failing_fraction']:>12.3f} / {s['global_z']:<5.1f}"
                   f"{e['+1%']['global_z']:>8.1f}{e['-1%']['global_z']:>8.1f}  {r['verdict']}")
         return
-    out = claim_into_folder(args.out, regress.diagnostic_files(names), force=True, protected=[refs])
-    claim_files([args.junit], True)
-    results = regress.run_regression(refs, out, seed=args.seed, names=names, variant=args.variant, junit=args.junit)
+    with _outputs(args, protected=[refs]) as out:
+        diagnostics = out.into_folder(args.out, regress.diagnostic_files(names), force=True)
+        junit = args.junit and out.file(args.junit, "junit")
+        results = regress.run_regression(refs, diagnostics, seed=args.seed, names=names, variant=args.variant)
+        if junit:
+            regress.write_regression_junit(junit, results, seed=args.seed, refs=refs, diagnostics=Path(args.out))
     print(f"{'case':<28}{'result':>8}{'failing cells':>15}{'global z':>10}{'s':>7}")
     for name, r in results.items():
         print(f"{name:<28}{'pass' if r['passed'] else 'FAIL':>8}{r['failing_fraction']:>15.4f}{r['global_z']:>10.2f}"
-              f"{r['seconds']:>7.1f}" + (f"  -> {r['diagnostics']}/" if "diagnostics" in r else ""))
+              f"{r['seconds']:>7.1f}" + (f"  -> {Path(args.out) / r['diagnostics']}/" if "diagnostics" in r else ""))
     failed = [name for name, r in results.items() if not r["passed"]]
     if failed:
         raise VcsimError(f"image regression failed: {', '.join(failed)} (image, reference, error, p-value EXRs "
-                         f"under {out}/)")
+                         f"under {args.out}/)")
 
 
 def _parse_regress(sub) -> None:
@@ -505,23 +558,27 @@ def _parse_regress(sub) -> None:
     p.add_argument("--prove", type=_count, nargs="?", const=20, default=None, metavar="SEEDS",
                    help="show the test's calm (passes on SEEDS seeds, default 20) and power (fails on a "
                         "one-cell mask shift and on +-1%% exposure) instead of testing")
-    p.add_argument("--variant", default=None, help="Mitsuba variant (default: llvm_ad_rgb on the CPU)")
+    _add_variant(p)
+    p.add_argument("--force", action="store_true", help="replace vcsim's own earlier --junit file")
     p.set_defaults(func=cmd_regress)
 
 
 # ---- figures ---------------------------------------------------------------------------------
 
 def cmd_figure(args) -> None:
-    from vcsim.figures import FIGURE_OUTPUTS, figure_names, make_figure
+    from vcsim.figures import FIGURE_OUTPUTS, check_figure_options, figure_names, make_figure
     names = figure_names(args.name)
-    out = claim_into_folder(args.out, [f"{name}.{ext}" for name in names for ext in FIGURE_OUTPUTS], args.force,
-                            protected=[REFS])
-    for name in names:
-        with staged_files(out) as staging:
-            summary = make_figure(name, staging, config=args.config, overrides=args.set, scheduler=args.scheduler,
+    check_figure_options(names, config=args.config, overrides=args.set, scheduler=args.scheduler, quick=args.quick)
+    made = []
+    with _outputs(args) as out:           # all figures or none: a failure on the last leaves no figure
+        folder = out.into_folder(args.out, [f"{name}.{ext}" for name in names for ext in FIGURE_OUTPUTS])
+        for name in names:
+            summary = make_figure(name, folder, config=args.config, overrides=args.set, scheduler=args.scheduler,
                                   quick=args.quick)
-        flags = summary.get("flags", [])
-        print(f"wrote {out}/{name}.png, {name}.csv, {name}.json" + (f"  [{'; '.join(flags)}]" if flags else ""))
+            flags = summary.get("flags", [])
+            made.append(f"wrote {args.out}/{name}.png, {name}.csv, {name}.json"
+                        + (f"  [{'; '.join(flags)}]" if flags else ""))
+    print("\n".join(made))
 
 
 def _parse_figure(sub) -> None:
@@ -555,15 +612,15 @@ def cmd_bench_operator(args) -> None:
 
 def _bench_into_folder(args, outputs, run, write, table) -> None:
     """A bench that writes ``outputs`` (chart, CSV, JSON) into ``--out`` and prints a table."""
-    out = claim_into_folder(args.out, outputs, args.force, protected=[REFS])
-    result = run()
-    with staged_files(out) as staging:
-        write(staging, result)
+    with _outputs(args) as out:
+        folder = out.into_folder(args.out, outputs)
+        result = run()
+        write(folder, result)
     if args.json:
         print(json_text(result))
     else:
         print(table(result))
-        print(f"wrote {', '.join(str(out / name) for name in outputs)}")
+        print(f"wrote {', '.join(str(Path(args.out) / name) for name in outputs)}")
 
 
 def cmd_bench_render(args) -> None:
@@ -623,7 +680,7 @@ def _parse_bench(sub) -> None:
     b.add_argument("--out", default="bench-eye", help="output folder (default bench-eye)")
     b.add_argument("--repeats", type=_count, default=3, help="timed repeats of build and solve (median)")
     b.add_argument("--seed", type=_seed, default=0, help="render seed (default 0)")
-    b.add_argument("--variant", default=None, help="Mitsuba variant (default: llvm_ad_rgb on the CPU)")
+    _add_variant(b)
     _add_json(b, "the result")
     _add_force(b)
     b.set_defaults(func=cmd_bench_eye)
@@ -642,8 +699,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    terminate_on_sigterm()
+INTERNAL_ERROR = 70        # EX_SOFTWARE: a bug in vcsim, not bad input
+
+
+def _os_error(exc: OSError) -> str:
+    """One line for a failed file operation, naming the file as the user did (not its staging copy)."""
+    verb = "write" if exc.errno in _WRITE_ERRNOS else "access"
+    where = public_path(str(exc.filename)) if exc.filename else "a file (the operating system did not say which)"
+    return f"cannot {verb} {where}: {exc.strerror or one_line(exc)}"
+
+
+_WRITE_ERRNOS = {28, 30, 122}     # ENOSPC, EROFS, EDQUOT
+
+
+def _run(argv) -> int:
+    try:
+        os.getcwd()
+    except OSError:
+        print("vcsim: error: the current directory no longer exists (deleted or moved); cd into an existing "
+              "folder", file=sys.stderr)
+        return 2
     try:
         args = build_parser().parse_args(argv)
         args.func(args)
@@ -651,8 +726,7 @@ def main(argv=None) -> int:
         print(f"vcsim: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:
-        where = f" {exc.filename}" if exc.filename else ""
-        print(f"vcsim: error: cannot access{where}: {exc.strerror or one_line(exc)}", file=sys.stderr)
+        print(f"vcsim: error: {_os_error(exc)}", file=sys.stderr)
         return 2
     except MemoryError:
         print("vcsim: error: out of memory (the job is larger than this machine; shrink the panel, the pupil "
@@ -661,7 +735,42 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("vcsim: interrupted", file=sys.stderr)
         return 130
+    except SystemExit as exc:          # argparse's refusals, --help, --version, SIGTERM
+        return exc.code if isinstance(exc.code, int) else 2
+    except Exception as exc:           # noqa: BLE001 -- a bug: one line, not a traceback (VCSIM_DEBUG=1 shows it)
+        if os.environ.get("VCSIM_DEBUG"):
+            raise
+        print(f"vcsim: internal error: {type(exc).__name__}: {one_line(exc)} (a bug in vcsim; rerun with "
+              "VCSIM_DEBUG=1 for the traceback)", file=sys.stderr)
+        return INTERNAL_ERROR
     return 0
+
+
+def _interrupt_once(signum, frame):
+    """Ctrl-C: stop the work; a second Ctrl-C while vcsim cleans up (closing Dask's workers,
+    removing its staging folders) is ignored, so the clean-up finishes and the line is one."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
+def main(argv=None) -> int:
+    """Run one command line; returns the exit status (0, 2 for bad input, 130 interrupted, 70 a bug).
+
+    Python warnings (NumPy's ``RuntimeWarning``, ...) never add lines before an error: a failed
+    command prints its one error line only; a successful one prints each distinct warning once,
+    as one ``vcsim: warning:`` line.
+    """
+    terminate_on_sigterm()
+    previous = signal.signal(signal.SIGINT, _interrupt_once)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            status = _run(argv)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if status == 0:
+        for text in dict.fromkeys(f"{w.category.__name__}: {one_line(w.message)}" for w in caught):
+            print(f"vcsim: warning: {text}", file=sys.stderr)
+    return status
 
 
 if __name__ == "__main__":

@@ -39,6 +39,21 @@ MAX_ZERNIKE_TERMS = 66     # j = 0 ... 65, radial orders up to 10
 VISIBLE_NM = (380.0, 780.0)
 MIN_LENGTH_MM = 1e-3       # one micron: the smallest length a config may hold
 MAX_INDEX = 4.0            # no transparent solid has a visible-light refractive index above this
+# The largest values a config may hold: beyond them no display or eye exists, and numbers overflow
+# (a length of 1e308 mm makes the display inf mm wide). Each refusal names its bound and why.
+MAX_LENGTHS_MM = {
+    "panel.pitch_mm": (100.0, "no display pixel is wider than 10 cm"),
+    "spacer.gap_mm": (1000.0, "no pinhole mask sits a metre in front of its panel"),
+    "eye.pupil_mm": (100.0, "no eye's or camera's entrance pupil is wider than 10 cm"),
+    "eye.distance_mm": (1e6, "a display beyond 1 km is at infinity for every eye"),
+    "eye.focus_mm": (1e6, "a focus beyond 1 km is infinity (eye.focus_mm = inf)"),
+    "eye.offset_x_mm": (1e6, "the eye would be a kilometre off the display"),
+    "eye.offset_y_mm": (1e6, "the eye would be a kilometre off the display"),
+}
+MAX_DISPLAY_MM = 1e5       # 100 m: the largest display side (pixels x pitch)
+MIN_EYE_DISTANCE_MM = 10.0  # the eye's entrance pupil lies ~3 mm behind the cornea: nothing is nearer than this
+MAX_REFRACTION_D = 50.0    # no eye or spectacle lens has a sphere, cylinder or equivalent beyond +-50 D
+MAX_ZERNIKE_UM = 100.0     # no measured eye has a Zernike coefficient beyond 0.1 mm of wavefront
 
 
 @dataclass(frozen=True)
@@ -251,8 +266,8 @@ def _coerce(section: str, key: str, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise VcsimError(f"{where} must be a number (got {value!r})")
     if key in _INT_FIELDS:
-        if float(value) != int(value):
-            raise VcsimError(f"{where} must be an integer (got {value!r})")
+        if not math.isfinite(value) or float(value) != int(value):
+            raise VcsimError(f"{where} must be a whole number (got {value!r})")
         return int(value)
     value = float(value)
     if math.isnan(value) or (math.isinf(value) and key != "focus_mm"):
@@ -323,7 +338,10 @@ def from_dict(data: dict, name: str = "") -> DisplayConfig:
         if missing:
             raise VcsimError(f"config is missing {section}.{missing[0]}")
         parts[section] = cls(**values)
-    cfg = DisplayConfig(name=str(data.get("name", name)), **parts)
+    for key in _TOP_KEYS & set(data):
+        if not isinstance(data[key], str):
+            raise VcsimError(f"the config's {key} must be a string (got {data[key]!r})")
+    cfg = DisplayConfig(name=data.get("name", name), **parts)
     validate(cfg)
     return cfg
 
@@ -425,6 +443,11 @@ def _require(ok: bool, message: str) -> None:
         raise VcsimError(message)
 
 
+def _g(value: float) -> str:
+    """A number as a message shows it: every digit that tells it from its bound (780.0001, not 780)."""
+    return f"{value:.12g}"
+
+
 def validate(cfg: DisplayConfig) -> None:
     """Refuse every non-physical value with a one-line message naming the field."""
     p, m, s, e = cfg.panel, cfg.mask, cfg.spacer, cfg.eye
@@ -447,34 +470,75 @@ def validate(cfg: DisplayConfig) -> None:
     _require(e.pupil_mm > 0, f"eye.pupil_mm must be > 0 (got {e.pupil_mm})")
     _require(e.distance_mm > 0, f"eye.distance_mm must be > 0 (got {e.distance_mm})")
     _require(e.focus_mm > 0 or e.model == "schematic", f"eye.focus_mm must be > 0 (got {e.focus_mm})")
-    o = cfg.optics
-    _require(o.diffraction in DIFFRACTION_MODELS,
-             f"optics.diffraction must be one of {', '.join(DIFFRACTION_MODELS)} (got {o.diffraction!r})")
-    if o.diffraction == "wave":
-        _require(m.pinhole_shape == "square", "optics.diffraction = 'wave' needs square pinholes "
-                 f"(mask.pinhole_shape = {m.pinhole_shape!r}): a round hole's diffraction does not separate per axis")
-        longest = max((*p.primaries_nm, e.wavelength_nm) if e.chromatic else (e.wavelength_nm,))
-        angle = longest * 1e-6 / m.pinhole_size_mm
-        size = "smaller than a wavelength" if angle > 1 else f"{1 / angle:.3g} wavelengths"
-        _require(angle <= MAX_DIFFRACTION_ANGLE,
-                 f"mask.pinhole_size_mm = {m.pinhole_size_mm:g} mm is {size} ({longest:g} nm): "
-                 f"its diffraction (lambda/s = {angle:.3g} rad) is beyond the paraxial wave model "
-                 f"(at most {MAX_DIFFRACTION_ANGLE:g} rad, a hole of {longest * 1e-6 / MAX_DIFFRACTION_ANGLE:.3g} mm)")
+    _validate_optics(cfg)
+    _validate_sizes(cfg)
+    _require(m.pinhole_size_mm <= cfg.pinhole_pitch_mm,
+             f"mask.pinhole_size_mm = {m.pinhole_size_mm} is larger than the pinhole pitch "
+             f"{cfg.pinhole_pitch_mm:g} mm")
+    _validate_eye(cfg)
+    _require(s.index <= MAX_INDEX, f"spacer.index = {s.index} is not a transparent solid's: visible-light "
+             f"refractive indices stay below {MAX_INDEX:g}")
+
+
+def _validate_sizes(cfg: DisplayConfig) -> None:
+    """Lengths between a micron and their physical bounds (:data:`MAX_LENGTHS_MM`), and an eye at
+    least :data:`MIN_EYE_DISTANCE_MM` from the display."""
+    p, m, s, e = cfg.panel, cfg.mask, cfg.spacer, cfg.eye
     for where, value in (("panel.pitch_mm", p.pitch_mm), ("mask.pinhole_size_mm", m.pinhole_size_mm),
                          ("spacer.gap_mm", s.gap_mm), ("eye.pupil_mm", e.pupil_mm),
                          ("eye.distance_mm", e.distance_mm), ("eye.focus_mm", abs(e.focus_mm))):
         _require(value >= MIN_LENGTH_MM, f"{where} = {value:g} mm is below a micron: no display or eye is "
                  f"that small, and geometric optics stops meaning anything there")
-    _require(m.pinhole_size_mm <= cfg.pinhole_pitch_mm,
-             f"mask.pinhole_size_mm = {m.pinhole_size_mm} is larger than the pinhole pitch "
-             f"{cfg.pinhole_pitch_mm:g} mm")
+    lengths = {"panel.pitch_mm": p.pitch_mm, "spacer.gap_mm": s.gap_mm, "eye.pupil_mm": e.pupil_mm,
+               "eye.distance_mm": e.distance_mm, "eye.focus_mm": abs(e.focus_mm),
+               "eye.offset_x_mm": abs(e.offset_x_mm), "eye.offset_y_mm": abs(e.offset_y_mm)}
+    for where, value in lengths.items():
+        bound, why = MAX_LENGTHS_MM[where]
+        _require(value <= bound or (where == "eye.focus_mm" and math.isinf(value)),
+                 f"{where} = {value:g} mm is beyond {bound:g} mm: {why}")
+    for where, n, side in (("width", p.width_px, cfg.width_mm), ("height", p.height_px, cfg.height_mm)):
+        _require(side <= MAX_DISPLAY_MM, f"panel.{where}_px x panel.pitch_mm = {n} x {p.pitch_mm:g} mm = {side:g} mm "
+                 f"is beyond {MAX_DISPLAY_MM / 1000:g} m: no display is that large")
+    _require(e.distance_mm >= MIN_EYE_DISTANCE_MM,
+             f"eye.distance_mm = {e.distance_mm:g} mm: the eye's entrance pupil lies about 3 mm behind the cornea, "
+             f"so no display is nearer than {MIN_EYE_DISTANCE_MM:g} mm to it")
+    emitting = p.pitch_mm * math.sqrt(p.fill_factor)
+    _require(emitting >= MIN_LENGTH_MM,
+             f"panel.fill_factor = {p.fill_factor:g} makes the emitting square {emitting:.3g} mm wide, below a "
+             f"micron (at least {(MIN_LENGTH_MM / p.pitch_mm) ** 2:.3g} for {p.pitch_mm:g} mm pixels)")
+
+
+def _validate_optics(cfg: DisplayConfig) -> None:
+    """The optics model, and the wave model's paraxial limit (:data:`MAX_DIFFRACTION_ANGLE`)."""
+    p, m, e, o = cfg.panel, cfg.mask, cfg.eye, cfg.optics
+    _require(o.diffraction in DIFFRACTION_MODELS,
+             f"optics.diffraction must be one of {', '.join(DIFFRACTION_MODELS)} (got {o.diffraction!r})")
+    if o.diffraction != "wave":
+        return
+    _require(m.pinhole_shape == "square", "optics.diffraction = 'wave' needs square pinholes "
+             f"(mask.pinhole_shape = {m.pinhole_shape!r}): a round hole's diffraction does not separate per axis")
+    longest = max((*p.primaries_nm, e.wavelength_nm) if e.chromatic else (e.wavelength_nm,))
+    angle = longest * 1e-6 / m.pinhole_size_mm
+    size = "smaller than a wavelength" if angle > 1 else f"{1 / angle:.3g} wavelengths"
+    _require(angle <= MAX_DIFFRACTION_ANGLE,
+             f"mask.pinhole_size_mm = {m.pinhole_size_mm:g} mm is {size} ({longest:g} nm): "
+             f"its diffraction (lambda/s = {angle:.3g} rad) is beyond the paraxial wave model "
+             f"(at most {MAX_DIFFRACTION_ANGLE:g} rad, a hole of {longest * 1e-6 / MAX_DIFFRACTION_ANGLE:.3g} mm)")
+
+
+def _validate_eye(cfg: DisplayConfig) -> None:
+    """The eye model, its light, and a refraction no real eye exceeds (:data:`MAX_REFRACTION_D`)."""
+    p, e = cfg.panel, cfg.eye
     _require(e.model in EYE_MODELS, f"eye.model must be one of {', '.join(EYE_MODELS)} (got {e.model!r})")
-    _require(VISIBLE_NM[0] <= e.wavelength_nm <= VISIBLE_NM[1],
-             f"eye.wavelength_nm = {e.wavelength_nm:g} is outside the visible {VISIBLE_NM[0]:g}-{VISIBLE_NM[1]:g} nm")
+    lo, hi = VISIBLE_NM
+    _require(lo <= e.wavelength_nm <= hi,
+             f"eye.wavelength_nm = {_g(e.wavelength_nm)} is outside the visible {lo:g}-{hi:g} nm")
     for nm in p.primaries_nm:
-        _require(VISIBLE_NM[0] <= nm <= VISIBLE_NM[1],
-                 f"panel.primaries_nm holds {nm:g}, outside the visible {VISIBLE_NM[0]:g}-{VISIBLE_NM[1]:g} nm")
+        _require(lo <= nm <= hi, f"panel.primaries_nm holds {_g(nm)}, outside the visible {lo:g}-{hi:g} nm")
     _require(len(p.primaries_nm) == 3, f"panel.primaries_nm needs 3 wavelengths (R, G, B), got {len(p.primaries_nm)}")
+    _require(p.primaries_nm[0] > p.primaries_nm[1] > p.primaries_nm[2],
+             f"panel.primaries_nm are R, G, B: the longest wavelength first, then shorter ones (got "
+             f"{', '.join(_g(nm) for nm in p.primaries_nm)})")
     if e.model != "zernike":
         for key, unset in (("zernike_um", ()), ("cylinder_d", 0.0), ("axis_deg", None)):
             _require(getattr(e, key) == unset, f"eye.{key} applies to the zernike model (eye.model = {e.model!r})")
@@ -483,14 +547,31 @@ def validate(cfg: DisplayConfig) -> None:
     if e.model != "schematic":
         _require(e.accommodation_d is None, f"eye.accommodation_d applies to the schematic model, not {e.model!r}")
         _require(not e.surface, f"eye.surface applies to the schematic model, not {e.model!r}")
-    _require(s.index <= MAX_INDEX, f"spacer.index = {s.index} is not a transparent solid's: visible-light "
-             f"refractive indices stay below {MAX_INDEX:g}")
+        _require(abs(e.prescription_d) <= MAX_REFRACTION_D,
+                 f"eye.focus_mm = {e.focus_mm:g} mm at eye.distance_mm = {e.distance_mm:g} is {e.prescription_d:.4g} D "
+                 f"out of focus, beyond +-{MAX_REFRACTION_D:g} D: no eye or lens is")
+    _require(abs(e.cylinder_d) <= MAX_REFRACTION_D,
+             f"eye.cylinder_d = {e.cylinder_d:g} D is beyond +-{MAX_REFRACTION_D:g} D: no eye or lens has such a "
+             "cylinder")
+    for j, c in enumerate(e.zernike_um):
+        _require(abs(c) <= MAX_ZERNIKE_UM, f"eye.zernike_um[{j}] = {c:g} um is beyond +-{MAX_ZERNIKE_UM:g} um: "
+                 "no measured eye has a wavefront error of a tenth of a millimetre")
+    if e.zernike_um:
+        from vcsim.eyes.zernike import power_vector
+        refraction = dict(zip(("M", "J0", "J45"), power_vector(e.zernike_um, e.pupil_mm / 2)))
+        for name, value in refraction.items():
+            _require(abs(value) <= MAX_REFRACTION_D,
+                     f"eye.zernike_um gives a refraction {name} = {value:.4g} D over the {e.pupil_mm:g} mm pupil, "
+                     f"beyond +-{MAX_REFRACTION_D:g} D: no eye has it")
 
 
 # ---- loading ---------------------------------------------------------------------------
 
 def parse_override(text: str) -> tuple[str, str, object]:
     """Parse ``SECTION.KEY=VALUE``; VALUE is read as a TOML value, else taken as a string."""
+    if any(ord(c) < 32 or ord(c) == 127 for c in text):
+        raise VcsimError(f"an override is one line, SECTION.KEY=VALUE: {text!r} holds a newline or another "
+                         "control character")
     key, sep, raw = text.partition("=")
     section, dot, name = key.strip().partition(".")
     if not sep or not dot or not section or not name:
@@ -540,7 +621,7 @@ def _read_toml(source: str) -> tuple[dict, str]:
                              f"(presets: {', '.join(PRESETS)})")
         raise VcsimError(f"config file not found: {source}")
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8")), path.stem
+        return tomllib.loads(path.read_text(encoding="utf-8-sig")), path.stem   # a UTF-8 BOM is fine
     except UnicodeDecodeError:
         raise VcsimError(f"{source}: not a text file (TOML is UTF-8 text)") from None
     except tomllib.TOMLDecodeError as exc:

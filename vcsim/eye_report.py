@@ -20,7 +20,7 @@ from vcsim.errors import VcsimError
 from vcsim.eyes import eye_fourier_psf, geometric_psf
 from vcsim.eyes.psf import airy_first_zero_rad, blur_radius_mm
 from vcsim.imageio import write_exr, write_png
-from vcsim.outputs import json_text, staged_folder
+from vcsim.outputs import json_text
 
 REDUCED_MODEL_NOTE = ("the analytic solver's reduced (isoplanatic) model of a schematic eye uses this on-axis "
                       "wavefront for every display point and ignores field dependence")
@@ -120,15 +120,15 @@ def _chart(path: Path, psfs: dict) -> None:
     plt.close(fig)
 
 
-def write_psf(cfg: DisplayConfig, out: Path, wavelength_nm: float | None = None) -> dict:
-    """Write :func:`psf_images` to the claimed folder ``out``: EXR + PNG of each PSF (PNG scaled
-    to its peak), ``psf.png`` (both, and their encircled energy) and ``psf.json``."""
+def write_psf(cfg: DisplayConfig, folder: Path, wavelength_nm: float | None = None) -> dict:
+    """Write :func:`psf_images` into ``folder`` (the CLI's staged output folder): EXR + PNG of each
+    PSF (PNG scaled to its peak), ``psf.png`` (both, and their encircled energy) and ``psf.json``."""
     psfs = psf_images(cfg, wavelength_nm)
-    with staged_folder(out) as staging:
-        for kind in ("geometric", "fourier"):
-            image = psfs[kind].intensity
-            write_exr(staging / f"psf_{kind}.exr", image)
-            write_png(staging / f"psf_{kind}.png", image / image.max())
-        _chart(staging / "psf.png", psfs)
-        (staging / "psf.json").write_text(json_text(psfs["summary"]) + "\n")
+    folder = Path(folder)
+    for kind in ("geometric", "fourier"):
+        image = psfs[kind].intensity
+        write_exr(folder / f"psf_{kind}.exr", image)
+        write_png(folder / f"psf_{kind}.png", image / image.max())
+    _chart(folder / "psf.png", psfs)
+    (folder / "psf.json").write_text(json_text(psfs["summary"]) + "\n")
     return psfs["summary"]

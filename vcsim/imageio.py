@@ -14,7 +14,7 @@ import numpy as np
 import OpenEXR
 
 from vcsim.errors import VcsimError, one_line
-from vcsim.outputs import atomic_file
+from vcsim.outputs import MARK_KEY, WRITTEN_BY, atomic_file, public_path
 
 
 def srgb_to_linear(values):
@@ -32,6 +32,8 @@ def linear_to_srgb(values):
 def read_image(path) -> np.ndarray:
     """Read an EXR (linear) or PNG (sRGB-decoded) file as linear float64 (h, w) or (h, w, 3), alpha dropped."""
     path = Path(path)
+    if path.is_dir():
+        raise VcsimError(f"{path} is a folder, not an image file (.exr or .png)")
     if not path.is_file():
         raise VcsimError(f"image file not found: {path}")
     suffix = path.suffix.lower()
@@ -43,7 +45,8 @@ def read_image(path) -> np.ndarray:
                 image = np.asarray(channels[name].pixels, dtype=np.float64)
         elif suffix == ".png":
             raw = imageio.v3.imread(path)
-            image = srgb_to_linear(raw.astype(np.float64) / np.iinfo(raw.dtype).max)
+            peak = 1 if raw.dtype == bool else np.iinfo(raw.dtype).max    # a 1-bit PNG reads as bool
+            image = srgb_to_linear(raw.astype(np.float64) / peak)
         else:
             raise VcsimError(f"{path}: unsupported image type {suffix!r} (use .exr or .png)")
     except VcsimError:
@@ -77,24 +80,44 @@ def check_radiance(image: np.ndarray, what: str) -> np.ndarray:
     return np.clip(image, 0.0, 1.0)
 
 
-def write_exr(path, image) -> Path:
-    """Write a linear float image as a 32-bit float EXR (atomically: no half-written file).
+def _unwritable(path: Path, exc: Exception) -> VcsimError:
+    """One line for a failed write (a full disk, a vanished folder), naming the file as the user did."""
+    if isinstance(exc, OSError) and exc.strerror:
+        reason = exc.strerror
+    else:                         # OpenEXR: 'Failed to write ... file "PATH". No space left on device.'
+        reason = one_line(exc).rsplit('". ', 1)[-1].rstrip(".")
+    return VcsimError(f"cannot write {public_path(str(path))}: {reason}")
 
-    The caller claims ``path`` first (:func:`vcsim.outputs.claim_files`).
+
+def write_exr(path, image) -> Path:
+    """Write a linear float image as a 32-bit float EXR (atomically: no half-written file), marked as
+    vcsim's (header attribute ``vcsim``, :mod:`vcsim.outputs`).
+
+    The caller claims ``path`` first (:class:`vcsim.outputs.Outputs`).
     """
     path = Path(path)
     data = np.ascontiguousarray(image, dtype=np.float32)
     name = "RGB" if data.ndim == 3 else "Y"
-    with atomic_file(path) as temporary, OpenEXR.File(
-            {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {name: data}) as exr:
-        exr.write(str(temporary))
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, MARK_KEY: WRITTEN_BY}
+    try:
+        with atomic_file(path) as temporary, OpenEXR.File(header, {name: data}) as exr:
+            exr.write(str(temporary))
+    except (OSError, RuntimeError) as exc:
+        raise _unwritable(path, exc) from None
     return path
 
 
 def write_png(path, image) -> Path:
-    """Write a linear image as an 8-bit sRGB PNG (clipped to [0, 1]; atomically)."""
+    """Write a linear image as an 8-bit sRGB PNG (clipped to [0, 1]; atomically), marked as vcsim's
+    (text chunk ``vcsim``)."""
+    from PIL import Image, PngImagePlugin
     path = Path(path)
     encoded = np.round(linear_to_srgb(image) * 255).astype(np.uint8)
-    with atomic_file(path) as temporary:
-        imageio.v3.imwrite(temporary, encoded, extension=".png")
+    info = PngImagePlugin.PngInfo()
+    info.add_text(MARK_KEY, WRITTEN_BY)
+    try:
+        with atomic_file(path) as temporary:
+            Image.fromarray(encoded).save(temporary, format="PNG", pnginfo=info)
+    except OSError as exc:
+        raise _unwritable(path, exc) from None
     return path

@@ -13,15 +13,14 @@ Sidak-corrected per-cell Z-test passes); :func:`regression_cases` does the same 
 from __future__ import annotations
 
 import datetime
-import os
 import socket
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 from vcsim.errors import VcsimError
+from vcsim.outputs import atomic_file, marked
 
 
 @dataclass
@@ -40,7 +39,9 @@ def write_junit(path, suite: str, cases: Iterable[JUnitCase], *, properties: Map
                 timestamp: datetime.datetime | None = None) -> Path:
     """Write ``cases`` as one JUnit test suite named ``suite`` to ``path`` (replaced atomically).
 
-    Returns the path. The parent folder must exist.
+    Returns the path. The parent folder must exist (the CLI claims ``path`` first,
+    :class:`vcsim.outputs.Outputs`); the file is marked as vcsim's (:func:`vcsim.outputs.marked`) and
+    gets the user's normal permissions.
     """
     cases = list(cases)
     path = Path(path)
@@ -66,15 +67,9 @@ def write_junit(path, suite: str, cases: Iterable[JUnitCase], *, properties: Map
         if case.details:
             ET.SubElement(node, "system-out").text = case.details
     ET.indent(root)
-    data = ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n"
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as out:
-            out.write(data)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
+    text = marked("junit", ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n")
+    with atomic_file(path) as temporary:
+        temporary.write_text(text, encoding="utf-8")
     return path
 
 
@@ -103,11 +98,13 @@ def validation_cases(metrics: Mapping) -> list[JUnitCase]:
     return cases
 
 
-def regression_cases(results: Mapping[str, Mapping]) -> list[JUnitCase]:
-    """One case per ``vcsim regress`` case from :func:`vcsim.regress.run_regression`'s results."""
+def regression_cases(results: Mapping[str, Mapping], diagnostics: Path | str = "") -> list[JUnitCase]:
+    """One case per ``vcsim regress`` case from :func:`vcsim.regress.run_regression`'s results; a
+    failing case names its diagnostics under the folder ``diagnostics``."""
     cases = []
     for name, r in results.items():
-        details = _z_line(r) + (f"; diagnostics in {r['diagnostics']}" if "diagnostics" in r else "")
+        details = _z_line(r) + (f"; diagnostics in {Path(diagnostics) / r['diagnostics']}" if "diagnostics" in r
+                                else "")
         message = "" if r["passed"] else f"image regression: {_z_line(r)}"
         cases.append(JUnitCase(name, "vcsim.regress", bool(r["passed"]), float(r.get("seconds", 0.0)),
                                message, details))

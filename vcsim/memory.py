@@ -32,6 +32,9 @@ def require(estimate_bytes: float, what: str) -> None:
 
 
 def format_bytes(n: float) -> str:
+    """``n`` bytes in binary units (3 digits); beyond a finite float, "more than any machine has"."""
+    if not n < float("inf"):
+        return "more bytes than any machine has"
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if abs(n) < 1024 or unit == "PiB":
             return f"{n:.3g} {unit}"

@@ -235,6 +235,22 @@ class ZTest:
                 "cells": self.cells}
 
 
+def channel_mask(mask, shape) -> np.ndarray:
+    """An (h, w) cell mask broadcast to an image of ``shape``: (h, w) or, for colour, (h, w, 3)."""
+    mask = np.asarray(mask, dtype=bool)
+    return np.broadcast_to(mask.reshape(mask.shape + (1,) * (len(shape) - mask.ndim)), shape)
+
+
+def worst_channel(z: np.ndarray) -> np.ndarray:
+    """An (h, w) map of a per-channel map: each cell's channel of largest |value| (NaN-aware), so a
+    colour z map is drawn and circled like a grey one."""
+    if z.ndim == 2:
+        return z
+    filled = np.where(np.isnan(z), 0.0, np.abs(z))
+    pick = np.take_along_axis(z, filled.argmax(axis=2)[..., None], axis=2)[..., 0]
+    return np.where(np.all(np.isnan(z), axis=2), np.nan, pick)
+
+
 def cell_z_test(test, expected, variance, mask=None, *, dof: int | None = None, alpha: float = ALPHA,
                 max_failing_fraction: float = MAX_FAILING_FRACTION, global_z: float = GLOBAL_Z,
                 exact_tolerance: float | None = None) -> ZTest:
@@ -269,8 +285,7 @@ def cell_z_test(test, expected, variance, mask=None, *, dof: int | None = None, 
     variance = np.asarray(variance, dtype=np.float64)
     if not test.shape == expected.shape == variance.shape:
         raise VcsimError(f"Z-test: shapes differ: {test.shape}, {expected.shape}, {variance.shape}")
-    mask = np.ones(test.shape, dtype=bool) if mask is None else np.broadcast_to(
-        np.asarray(mask, dtype=bool).reshape(mask.shape + (1,) * (test.ndim - np.ndim(mask))), test.shape)
+    mask = np.ones(test.shape, dtype=bool) if mask is None else channel_mask(mask, test.shape)
     if not mask.any():
         raise VcsimError("Z-test: no cells to test")
     if not np.all(np.isfinite(variance[mask])) or np.any(variance[mask] < 0) or (

@@ -664,6 +664,15 @@ def _assemble(cfg: DisplayConfig, quad: Quadrature, tx: _AxisTable, ty: _AxisTab
 
 
 
+def kronecker_nnz_bound(ay_indptr: np.ndarray, ax_indptr: np.ndarray, h: int, w: int) -> int:
+    """sum_r nnz(Ay_r) nnz(Ax_r), an upper bound on the explicit matrix's non-zeros, from the stacked
+    factors' CSR row pointers (R blocks of h and of w rows). In int64: SciPy's int32 pointers
+    overflow in the product from a 2560^2-pixel panel on (the tablet's wave operator)."""
+    nnz_y = np.diff(np.asarray(ay_indptr)[::h]).astype(np.int64)
+    nnz_x = np.diff(np.asarray(ax_indptr)[::w]).astype(np.int64)
+    return int(np.dot(nnz_y, nnz_x))
+
+
 class _KroneckerTerms:
     """The operator as ``P = sum_r Ay_r (x) Ax_r``: per-axis 1-D operators, for a separable light field.
 
@@ -687,8 +696,7 @@ class _KroneckerTerms:
         ax = sp.csr_matrix(tx.length.reshape(tx.valid.size, -1)) @ rows.T       # (x pairs, R)
         self.ay = self._stack(ay, ty, self.shape_y, dtype)                     # (R h, H_px)
         self.ax = self._stack(ax, tx, self.shape_x, dtype)                     # (R w, W_px)
-        nnz_y, nnz_x = np.diff(self.ay.indptr[::h]), np.diff(self.ax.indptr[::w])   # per term r
-        self.nnz_bound = int(np.dot(nnz_y, nnz_x))          # sum_r nnz(Ay_r) nnz(Ax_r) >= the explicit non-zeros
+        self.nnz_bound = kronecker_nnz_bound(self.ay.indptr, self.ax.indptr, h, w)
         ax_cat = sp.hstack([self.ax[r * w:(r + 1) * w] for r in range(self.terms)], format="csr")
         self._apply = (_row_blocks(self.ay), _row_blocks(ax_cat))                 # Ay, [Ax_1 ... Ax_R]
         self._adjoint = (_row_blocks(ax_cat.T.tocsr()), _row_blocks(self.ay.T.tocsr()))  # [Ax_r^T], [Ay_r^T]
@@ -759,11 +767,7 @@ class LightFieldProjection:
         h, w = self.perceived_shape
         # the eye: the thin lens as it always was, any other model in its isoplanatic reduced form
         self.eye = red = None if cfg.eye.model == "thin-lens" else reduced_eye(cfg.eye)
-        blur_mm = circle_of_confusion_mm(cfg.eye) if red is None else 2 * max(red.blur_radius_mm)
-        blur_cells = max(1.0, blur_mm / cfg.pinhole_pitch_mm)
-        memory.require(40.0 * h * w * blur_cells**2,       # each cell sees at least blur_cells^2 pinholes
-                       f"the projection matrix (at least {h * w * blur_cells**2:.3g} non-zeros: {w}x{h} cells, "
-                       f"each blurred over {blur_cells:.3g}^2 pinholes)")
+        require_memory(cfg)
 
         # ---- hole and pupil integration weights (exact disk/rectangle overlaps) ----
         s, a = cfg.mask.pinhole_size_mm, cfg.eye.pupil_mm
@@ -867,6 +871,26 @@ class LightFieldProjection:
     def interior(self) -> np.ndarray:
         """Boolean (h, w) mask of the interior cells (:func:`interior_cells`)."""
         return interior_cells(self.cfg, self.quadrature)
+
+
+def require_memory(cfg: DisplayConfig) -> None:
+    """Refuse (one line, before any work) a projection whose matrix cannot fit in memory.
+
+    A lower bound: each of the h w cells sees at least (blur / pinhole pitch)^2 pinholes, 40 bytes
+    per non-zero while it is assembled (the exact per-axis estimates follow in the build). With
+    the wave model and an eye that couples x and y the matrix is assembled explicitly and is
+    dense across the blur: each cell reaches every one of the (blur / pixel pitch)^2 pixels.
+    """
+    h, w = cfg.lightfield_height, cfg.lightfield_width
+    red = None if cfg.eye.model == "thin-lens" else reduced_eye(cfg.eye)
+    blur_mm = circle_of_confusion_mm(cfg.eye) if red is None else 2 * max(red.blur_radius_mm)
+    dense = cfg.optics.diffraction == "wave" and red is not None and red.residual is not None
+    pitch, what = (cfg.panel.pitch_mm, "pixels (wave optics, an eye coupling x and y: dense)") if dense else \
+        (cfg.pinhole_pitch_mm, "pinholes")
+    blur = max(1.0, blur_mm / pitch)
+    memory.require(40.0 * h * w * blur**2,
+                   f"the projection matrix (at least {h * w * blur**2:.3g} non-zeros: {w}x{h} cells, "
+                   f"each blurred over {blur:.3g}^2 {what})")
 
 
 def interior_cells(cfg: DisplayConfig, quadrature: Quadrature | None = None) -> np.ndarray:

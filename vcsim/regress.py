@@ -30,7 +30,6 @@ from vcsim.config import DisplayConfig, load_config
 from vcsim.errors import VcsimError, one_line
 from vcsim.imageio import read_image, write_exr
 from vcsim.metrics import ZTest, cell_z_test
-from vcsim.outputs import staged_files
 from vcsim.projection import LightFieldProjection
 from vcsim.solvers import solve
 from vcsim.targets import make_target
@@ -80,17 +79,27 @@ def case_pattern(cfg: DisplayConfig) -> np.ndarray:
     return solve(LightFieldProjection(cfg), target).pattern
 
 
-def update_references(refs: Path = DEFAULT_REFS, names=None, variant: str | None = None,
+REFERENCE_FILES = ("config.toml", "case.json", "pattern.exr", "reference.exr", "variance.exr")
+
+
+def update_references(refs: Path, folders: dict[str, Path], variant: str | None = None,
                       progress: bool = True) -> list[str]:
-    """(Re-)render the references of ``names`` (default all): K renders each, mean and variance."""
+    """(Re-)render the references of the cases ``folders`` names: K renders each, mean and variance.
+
+    ``folders`` maps each case to the folder its :data:`REFERENCE_FILES` are written into (the
+    CLI's staged reference folders, :meth:`vcsim.outputs.Outputs.references`, claimed before the
+    first render and put in place after the last); a case's committed ``pattern.exr`` under
+    ``refs`` is kept, a new case gets :func:`case_pattern`.
+    """
+    from vcsim.outputs import marked
     from vcsim.progress import progress_bar
     written = []
-    for name in case_names(names):
+    for name, folder in folders.items():
+        case_names([name])
         estimator = CASES[name][2]
         cfg = case_config(name)
-        folder = refs / name
-        pattern_path = folder / "pattern.exr"
-        pattern = read_image(pattern_path) if pattern_path.exists() else case_pattern(cfg)
+        committed = Path(refs) / name / "pattern.exr"
+        pattern = read_image(committed) if committed.exists() else case_pattern(cfg)
         bar = progress_bar(REFERENCE_RENDERS, f"reference {name}", enabled=progress)
         renders = []
         for k in range(REFERENCE_RENDERS):
@@ -98,13 +107,12 @@ def update_references(refs: Path = DEFAULT_REFS, names=None, variant: str | None
             bar.update()
         bar.close()
         stack = np.stack([r.perceived for r in renders])
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / "config.toml").write_text(cfg.to_toml())
+        (folder / "config.toml").write_text(marked("toml", cfg.to_toml()))
         (folder / "case.json").write_text(json.dumps(
             {"estimator": estimator, "samples": renders[0].spp, "renders": REFERENCE_RENDERS,
              "variant": renders[0].variant, "seconds_per_render": round(float(np.median(
                  [r.seconds for r in renders])), 3)}, indent=2) + "\n")
-        write_exr(pattern_path, pattern)
+        write_exr(folder / "pattern.exr", pattern)
         write_exr(folder / "reference.exr", stack.mean(axis=0))
         write_exr(folder / "variance.exr", stack.var(axis=0, ddof=1))
         written.append(name)
@@ -162,27 +170,25 @@ def diagnostic_files(names) -> list[str]:
 
 
 def run_regression(refs: Path = DEFAULT_REFS, out: Path | None = None, seed: int = 0, names=None,
-                   variant: str | None = None, progress: bool = True, junit: Path | None = None) -> dict[str, dict]:
+                   variant: str | None = None, progress: bool = True) -> dict[str, dict]:
     """Render every case at its test sample count and compare; on failure write diagnostics to ``out``.
 
     Diagnostics per failing case, under ``out/NAME/``: ``image.exr`` (the new render),
-    ``reference.exr``, ``error.exr`` (image - reference) and ``p_value.exr``. With ``junit``, a
-    JUnit XML file there too, one test case per regression case (:func:`vcsim.junit.regression_cases`).
+    ``reference.exr``, ``error.exr`` (image - reference) and ``p_value.exr``.
 
     Parameters
     ----------
     refs : Path
         The committed references (``validation/refs``).
     out : Path, optional
-        A claimed output folder (:func:`vcsim.outputs.claim_into_folder`); nothing there is deleted.
+        A folder to write the diagnostics into (the CLI's staged one,
+        :meth:`vcsim.outputs.Outputs.into_folder`: nothing already there is deleted).
     seed : int
         Seed of the test renders (the references use 10000 ...).
     names : list of str, optional
         Cases (default all, :data:`CASES`).
     variant : str, optional
         Mitsuba variant.
-    junit : Path, optional
-        Also write JUnit XML here.
 
     Returns
     -------
@@ -197,16 +203,20 @@ def run_regression(refs: Path = DEFAULT_REFS, out: Path | None = None, seed: int
         outcome = compare(photo.perceived, ref["reference"], ref["variance"], ref["renders"])
         results[name] = {**outcome.summary(), "z_threshold": outcome.z_threshold, "seconds": photo.seconds}
         if not outcome.passed and out is not None:
-            with staged_files(out) as staging:             # adds or replaces its own files, deletes nothing
-                (staging / name).mkdir()
-                for label, image in zip(DIAGNOSTICS, (photo.perceived, ref["reference"],
-                                                      photo.perceived - ref["reference"], outcome.p_values)):
-                    write_exr(staging / name / f"{label}.exr", image)
-            results[name]["diagnostics"] = str(Path(out) / name)
-    if junit is not None:
-        from vcsim.junit import regression_cases, write_junit
-        write_junit(junit, "vcsim regress", regression_cases(results), properties={"seed": seed, "refs": refs})
+            (Path(out) / name).mkdir()
+            for label, image in zip(DIAGNOSTICS, (photo.perceived, ref["reference"],
+                                                  photo.perceived - ref["reference"], outcome.p_values)):
+                write_exr(Path(out) / name / f"{label}.exr", image)
+            results[name]["diagnostics"] = name         # under out
     return results
+
+
+def write_regression_junit(path: Path, results: dict, *, seed: int, refs: Path, diagnostics: Path) -> None:
+    """JUnit XML of a regression run at ``path``: one test case per case (:func:`vcsim.junit.regression_cases`;
+    failing cases name their files under the folder ``diagnostics``)."""
+    from vcsim.junit import regression_cases, write_junit
+    write_junit(path, "vcsim regress", regression_cases(results, diagnostics),
+                properties={"seed": seed, "refs": refs})
 
 
 def mask_shifted(pattern: np.ndarray, cfg: DisplayConfig) -> np.ndarray:

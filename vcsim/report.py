@@ -18,7 +18,7 @@ from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
 from vcsim.imageio import write_exr, write_png
 from vcsim.optics import geometry_report
-from vcsim.outputs import json_text, staged_folder
+from vcsim.outputs import json_text
 from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.regime import regime_flags
 from vcsim.solvers import METHODS, SolveResult, solve, uncorrected_pattern
@@ -225,13 +225,10 @@ def side_by_side(path: Path, panels: list[tuple[str, np.ndarray]]) -> None:
     plt.close(fig)
 
 
-def write_demo(cfg: DisplayConfig, target_name: str, out: Path, bias: float = 0.0) -> dict:
-    """Solve ``cfg`` for a built-in target; write every image, a side-by-side PNG and metrics.
-
-    ``out`` must have been claimed (:func:`vcsim.outputs.claim_folder`): everything is written
-    to a temporary folder first and moved into place at the end, so a failure leaves nothing
-    half-written.
-    """
+def write_demo(cfg: DisplayConfig, target_name: str, folder: Path, bias: float = 0.0) -> dict:
+    """Solve ``cfg`` for a built-in target; write every image, a side-by-side PNG and metrics into
+    ``folder`` (the CLI's staged output folder, :meth:`vcsim.outputs.Outputs.folder`: it is put
+    in place when the whole run succeeded, so a failure leaves nothing half-written)."""
     P = projection_for(cfg)
     target = colour_target(cfg, make_target(target_name, cfg.lightfield_width, cfg.lightfield_height))
     result = solve(P, target, bias=bias, progress=True)
@@ -240,17 +237,16 @@ def write_demo(cfg: DisplayConfig, target_name: str, out: Path, bias: float = 0.
                "geometry": geometry_report(cfg),
                "prefiltered": {k: v for k, v in report.items() if k != "uncorrected"},
                "uncorrected": report["uncorrected"]}
-    with staged_folder(Path(out)) as staging:
-        images = {"target": target, "pattern": result.pattern, "perceived": result.perceived,
-                  "uncorrected": shown}
-        for name, image in images.items():
-            write_exr(staging / f"{name}.exr", image)
-            write_png(staging / f"{name}.png", image)
-        u, c = summary["uncorrected"], summary["prefiltered"]
-        side_by_side(staging / "side_by_side.png", [
-            ("target", target),
-            (f"uncorrected: {u['psnr_db']:.1f} dB, contrast {u['contrast']:.2f}", shown),
-            (f"prefiltered: {c['psnr_db']:.1f} dB, contrast {c['contrast']:.2f}", result.perceived),
-        ])
-        (staging / "metrics.json").write_text(json_text(summary))
+    folder = Path(folder)
+    images = {"target": target, "pattern": result.pattern, "perceived": result.perceived, "uncorrected": shown}
+    for name, image in images.items():
+        write_exr(folder / f"{name}.exr", image)
+        write_png(folder / f"{name}.png", image)
+    u, c = summary["uncorrected"], summary["prefiltered"]
+    side_by_side(folder / "side_by_side.png", [
+        ("target", target),
+        (f"uncorrected: {u['psnr_db']:.1f} dB, contrast {u['contrast']:.2f}", shown),
+        (f"prefiltered: {c['psnr_db']:.1f} dB, contrast {c['contrast']:.2f}", result.perceived),
+    ])
+    (folder / "metrics.json").write_text(json_text(summary))
     return summary

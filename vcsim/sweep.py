@@ -19,7 +19,9 @@ row blocks are independent rows, so they are bit-identical for any thread count 
 
 from __future__ import annotations
 
+import logging
 import os
+import signal
 from collections.abc import Callable, Sequence
 from functools import partial
 
@@ -63,8 +65,14 @@ class Sweep:
             return self
         from dask.distributed import Client, LocalCluster
         if self.scheduler is None:
-            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None)
+            # Workers start with Ctrl-C ignored (inherited): a terminal's SIGINT reaches the whole
+            # process group, and only this process should answer it, in one line, closing them.
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, silence_logs=logging.CRITICAL)
+            finally:
+                signal.signal(signal.SIGINT, previous)
             self.client = Client(self.cluster)
         else:
             try:

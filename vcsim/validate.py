@@ -50,10 +50,10 @@ from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
 from vcsim.imageio import write_exr, write_png
 from vcsim.optics import geometry_report
-from vcsim.outputs import json_text, staged_folder
+from vcsim.outputs import json_text
 from vcsim.projection import judged_cells
 from vcsim.regime import regime_flags
-from vcsim.render import DEFAULT_SAMPLES, ESTIMATORS, render_perceived
+from vcsim.render import DEFAULT_SAMPLES, check_render, render_perceived
 from vcsim.render.scene import exposure
 from vcsim.report import with_diffraction
 from vcsim.solvers import solve, uncorrected_pattern
@@ -214,8 +214,8 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
     Huang, thesis Eq. 7.4 (the solve), ch. 7 (the prototype the renders model).
     """
     started = time.perf_counter()
-    if estimator not in ESTIMATORS:
-        raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+    check_render(cfg, estimator=estimator, samples=samples, passes=passes, film_px_per_cell=film_px_per_cell,
+                 holes_film=True)                      # refused now, not after the solve
     samples = DEFAULT_SAMPLES[estimator] if samples is None else samples
     model = model or cfg
     if (model.panel, model.lightfield_width, model.lightfield_height) != (cfg.panel, cfg.lightfield_width,
@@ -246,7 +246,7 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
         rendered = photo.perceived
         test = metrics.cell_z_test(rendered, predicted, photo.variance, mask, dof=photo.passes - 1,
                                    exact_tolerance=EXACT_TOLERANCE)
-        tested = mask & ~np.isnan(test.z)
+        tested = metrics.channel_mask(mask, test.z.shape) & ~np.isnan(test.z)
         flip_rendered = metrics.flip_error_map(np.clip(rendered, 0, 1), reference, mask, ppd)
         flip_predicted = metrics.flip_error_map(np.clip(predicted, 0, 1), reference, mask, ppd)
         diffraction, wave_z = diffraction_gap(wave, predicted, reference, photo.variance, wave_mask, photo.passes - 1)
@@ -293,10 +293,10 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
     return {"images": images, "metrics": summary, "judged": mask}
 
 
-def write_validation(out: Path, cfg: DisplayConfig, run: dict, junit: Path | None = None) -> None:
+def write_validation(folder: Path, cfg: DisplayConfig, run: dict) -> dict:
     """Write EXR + PNG of every image, the report's charts, ``metrics.json`` and ``report.html``
-    (all or nothing); with ``junit``, also a JUnit XML file there, one test case per case
-    (:func:`vcsim.junit.validation_cases`), written after the folder is in place.
+    into ``folder`` (the CLI's staged output folder, :meth:`vcsim.outputs.Outputs.folder`, which
+    puts all of it in place at once, or none). Returns the metrics as written.
 
     PNGs: target, pattern, rendered and predicted perceived images (sRGB-encoded) and the
     photographs (scaled by 1 / exposure, so white is white); z, FLIP and variance maps are EXR
@@ -304,22 +304,27 @@ def write_validation(out: Path, cfg: DisplayConfig, run: dict, junit: Path | Non
     """
     from vcsim.validation_report import write_report
     started = time.perf_counter()
+    folder = Path(folder)
     metrics_data = run["metrics"]
-    with staged_folder(out) as staging:
-        for name, image in run["images"].items():
-            write_exr(staging / f"{name}.exr", image)
-            if name.endswith("_photo"):
-                exposure_ = metrics_data[name.removesuffix("_photo")]["photo"]["exposure"]
-                write_png(staging / f"{name}.png", image / exposure_)
-            elif not name.endswith(("_variance", "_z", "_flip")):
-                write_png(staging / f"{name}.png", image)
-        write_report(staging, cfg, run)
-        metrics_data = {**metrics_data, "report_seconds": time.perf_counter() - started}
-        (staging / "metrics.json").write_text(json_text(metrics_data) + "\n")
-    if junit is not None:
-        from vcsim.junit import validation_cases, write_junit
-        write_junit(junit, f"vcsim validate {cfg.name or 'display'}", validation_cases(metrics_data),
-                    properties=_junit_properties(metrics_data))
+    for name, image in run["images"].items():
+        write_exr(folder / f"{name}.exr", image)
+        if name.endswith("_photo"):
+            exposure_ = metrics_data[name.removesuffix("_photo")]["photo"]["exposure"]
+            write_png(folder / f"{name}.png", image / exposure_)
+        elif not name.endswith(("_variance", "_z", "_flip")):
+            write_png(folder / f"{name}.png", image)
+    write_report(folder, cfg, run)
+    metrics_data = {**metrics_data, "report_seconds": time.perf_counter() - started}
+    (folder / "metrics.json").write_text(json_text(metrics_data) + "\n")
+    return metrics_data
+
+
+def write_validation_junit(path: Path, cfg: DisplayConfig, metrics_data: dict) -> None:
+    """JUnit XML of a validation run at ``path``: one test case per validated image
+    (:func:`vcsim.junit.validation_cases`)."""
+    from vcsim.junit import validation_cases, write_junit
+    write_junit(path, f"vcsim validate {cfg.name or 'display'}", validation_cases(metrics_data),
+                properties=_junit_properties(metrics_data))
 
 
 def _junit_properties(m: dict) -> dict:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vcsim import metrics
 from vcsim.config import DisplayConfig
 from vcsim.metrics import CENTRE_FRACTION, EDGE_FRACTION
 
@@ -117,7 +118,7 @@ def case_panel(path: Path, name: str, run: dict) -> None:
     # z map
     ax = axes[1, 0]
     cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#d9d9d9")
-    z = images[f"{name}_z"]
+    z = metrics.worst_channel(images[f"{name}_z"])          # colour: each cell's worst channel
     shown = ax.imshow(np.ma.masked_invalid(z), cmap=cmap, vmin=-zlim, vmax=zlim, interpolation="nearest")
     bar = fig.colorbar(shown, ax=ax, extend="both", fraction=0.046, pad=0.02)
     bar.set_label("z (standard errors)", fontsize=8)
@@ -192,7 +193,8 @@ def diffraction_chart(path: Path, run: dict) -> None:
         _interior_box(row[0], judged)
         row[0].set_title(f"{name}: wave-predicted,\nPSNR {_num(d['wave']['psnr_db'], '.2f')} dB "
                          f"(geometric {_num(d['geometric_psnr_db'], '.2f')})", fontsize=9)
-        shown = row[1].imshow(np.ma.masked_invalid(images[f"{name}_wave_z"]), cmap=cmap, vmin=-Z_MAP_LIMIT,
+        shown = row[1].imshow(np.ma.masked_invalid(metrics.worst_channel(images[f"{name}_wave_z"])), cmap=cmap,
+                              vmin=-Z_MAP_LIMIT,
                               vmax=Z_MAP_LIMIT,
                               interpolation="nearest")
         bar = fig.colorbar(shown, ax=row[1], extend="both", fraction=0.046, pad=0.02)
@@ -338,8 +340,8 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 def _config_table(m: dict) -> str:
     hardware, model = _flatten(m["hardware"]), _flatten(m["model"])
     rows = []
-    for key, value in hardware.items():
-        other = model.get(key)
+    for key in dict.fromkeys([*hardware, *model]):
+        value, other = hardware.get(key, "unset"), model.get(key, "unset")
         differs = other != value
         rows.append(f"<tr{' class=diff' if differs else ''}><td>{html.escape(key)}</td><td>{html.escape(str(value))}"
                     f"</td><td>{html.escape(str(other))}</td></tr>")
@@ -349,7 +351,8 @@ def _config_table(m: dict) -> str:
 
 def _model_note(m: dict) -> str:
     hardware, model = _flatten(m["hardware"]), _flatten(m["model"])
-    diffs = [f"{k} = {model[k]} (hardware: {v})" for k, v in hardware.items() if model.get(k) != v]
+    diffs = [f"{k} = {model.get(k, 'unset')} (hardware: {hardware.get(k, 'unset')})"
+             for k in dict.fromkeys([*hardware, *model]) if model.get(k) != hardware.get(k)]
     if not diffs:
         return "The analytic model is the rendered hardware's own config."
     return ("<b>The analytic model differs from the rendered hardware</b> (<code>--model-set</code>): "

@@ -51,8 +51,9 @@ def surfaces_from_table(rows: Sequence[Mapping]) -> list[Surface]:
 
     Keys per row: ``radius_mm`` (default ``inf``), ``conic`` (0), ``thickness_mm`` (0, to the next
     vertex), ``material`` (name, index or :class:`~vcsim.eyes.surfaces.Material`) or ``index`` (a
-    number) for the medium *after* the surface (default air; ignored on the image surface),
-    ``is_stop`` (False), ``semi_diameter_mm`` (``inf``), ``name``.
+    number) for the medium *after* the surface (default air; refused on the image surface, where
+    it would mean nothing), ``is_stop`` (False; exactly one row is the aperture stop, which the
+    entrance pupil ``pupil_mm`` images), ``semi_diameter_mm`` (``inf``), ``name``.
 
     Parameters
     ----------
@@ -78,6 +79,10 @@ def surfaces_from_table(rows: Sequence[Mapping]) -> list[Surface]:
     out = []
     if len(rows) < 2:
         raise VcsimError("a surface table needs at least one surface and the image surface")
+    stops = sum(bool(row.get("is_stop", False)) for row in rows if isinstance(row, Mapping))
+    if stops != 1:
+        raise VcsimError(f"a surface table needs exactly one row with is_stop = true (the aperture stop, whose "
+                         f"image is the entrance pupil), got {stops}")
     for i, row in enumerate(rows):
         if not isinstance(row, Mapping):
             raise VcsimError(f"surface row {i} must be a table of keys, not {row!r}")
@@ -87,6 +92,9 @@ def surfaces_from_table(rows: Sequence[Mapping]) -> list[Surface]:
         if "material" in row and "index" in row:
             raise VcsimError(f"surface row {i}: give material or index, not both")
         last = i == len(rows) - 1
+        if last and ("material" in row or "index" in row):
+            raise VcsimError(f"surface row {i} is the image surface: a material or index after it means nothing "
+                             "(give the medium in front of it on the row before)")
         try:
             radius = float(row.get("radius_mm", math.inf))
             conic = float(row.get("conic", 0.0))

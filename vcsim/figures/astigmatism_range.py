@@ -25,6 +25,9 @@ from vcsim.sweep import Sweep
 from vcsim.targets import make_target
 
 NAME = "astigmatism-range"
+SWEEPS = True
+SETS = ("eye.model", "eye.focus_mm", "eye.prescription_d", "eye.cylinder_d", "eye.axis_deg", "eye.zernike_um")
+QUICK_SETS = ("panel.width_px", "panel.height_px")
 HEADER = ["solved_mm", "viewed_mm", "psnr_db_single", "psnr_db_stacked"]
 DEFAULT_CONFIG = "ipod-touch4"
 CYLINDER_D = -1.5

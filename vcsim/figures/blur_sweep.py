@@ -28,6 +28,9 @@ from vcsim.optics import focus_for_blur
 from vcsim.sweep import map_tasks
 
 NAME = "blur-sweep"
+SWEEPS = True
+SETS = ("eye.focus_mm", "eye.prescription_d")
+QUICK_SETS = ("panel.width_px", "panel.height_px")
 HEADER = ["kernel_px", "contrast_single", "contrast_multilayer", "contrast_lightfield", "score_lightfield",
           "score_predistortion"]
 SEED = {"multilayer_over_single": 1.44, "lightfield_over_multilayer": (3.0, 5.0)}

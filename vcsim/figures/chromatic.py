@@ -25,6 +25,9 @@ from vcsim.solvers.chromatic import ChannelProjection
 from vcsim.targets import make_target
 
 NAME = "chromatic"
+SWEEPS = False
+SETS = ("eye.chromatic",)
+QUICK_SETS = ("panel.width_px", "panel.height_px")
 HEADER = ["solve", "channel", "wavelength_nm", "psnr_db_predicted", "psnr_db_rendered", "flip_score_predicted",
           "flip_score_rendered"]
 DEFAULT_CONFIG = "ipod-touch4"

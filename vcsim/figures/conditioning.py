@@ -25,6 +25,9 @@ from vcsim.regime import VIEWS_ILL, VIEWS_MARGINAL, regime_flags
 from vcsim.sweep import map_tasks
 
 NAME = "conditioning"
+SWEEPS = True
+SETS = ("panel.width_px", "panel.height_px", "eye.pupil_mm", "eye.focus_mm", "eye.prescription_d")
+QUICK_SETS = ()
 DEFAULT_CONFIG = "ipod-touch4"
 HEADER = ["views_in_pupil", "kernel_px", "condition_number"]
 VIEWS = (0.6, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.5, 1.7, 1.9, 2.2, 2.6, 3.0)

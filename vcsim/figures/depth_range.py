@@ -21,6 +21,9 @@ from vcsim.regime import regime_flags
 from vcsim.solvers import distance_configs
 
 NAME = "depth-range"
+SWEEPS = True
+SETS = ()
+QUICK_SETS = ("panel.width_px", "panel.height_px")
 DEFAULT_CONFIG = "ipod-touch4"
 HEADER = ["distance_mm", "psnr_db_single", "psnr_db_stacked"]
 STACK = (0.8, 0.9, 1.0, 1.1, 1.2)

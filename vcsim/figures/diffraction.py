@@ -22,6 +22,9 @@ from vcsim.figures.common import plt, write_figure
 from vcsim.sweep import map_tasks
 
 NAME = "diffraction"
+SWEEPS = True
+SETS = ("panel.width_px", "panel.height_px", "panel.pitch_mm", "mask.pinhole_size_mm", "optics.diffraction")
+QUICK_SETS = ()
 HEADER = ["pinhole_um", "ppi", "throughput", "psnr_db_geometric_judged_wave", "psnr_db_wave_aware",
           "psnr_db_geometric_self"]
 DEFAULT_CONFIG = "ipod-touch4"

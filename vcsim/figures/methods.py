@@ -20,6 +20,9 @@ from vcsim.imageio import linear_to_srgb
 from vcsim.sweep import map_tasks
 
 NAME = "methods"
+SWEEPS = True
+SETS = ()
+QUICK_SETS = ("panel.width_px", "panel.height_px")
 HEADER = ["target", "method", "contrast", "score", "psnr_db"]
 DEFAULT_CONFIG = "ipod-touch4"
 TARGETS = ("camera", "astronaut", "siemens", "checker", "gratings")

@@ -22,6 +22,9 @@ from vcsim.solvers.multilayer import envelope, layer_stack, search_separation
 from vcsim.solvers.singlelayer import blur_diameter_px, disk_kernel, jinc_mtf, otf
 
 NAME = "mtf"
+SWEEPS = False
+SETS = ()
+QUICK_SETS = ()
 HEADER = ["frequency_cpp", "mtf_single", "mtf_single_sampled", "envelope_multilayer", "envelope_virtual"]
 DEFAULT_CONFIG = "ipod-touch4"
 

@@ -23,6 +23,9 @@ from vcsim.regime import misalignment_flags, regime_flags
 from vcsim.solvers import offset_configs
 
 NAME = "off-axis"
+SWEEPS = True
+SETS = ()
+QUICK_SETS = ("panel.width_px", "panel.height_px")
 DEFAULT_CONFIG = "tablet-300ppi"
 HEADER = ["offset_mm", "psnr_db_single", "psnr_db_stacked"]
 SEED = {"swing_db_single": 30.0, "argmin_offset_mm_single": 9.5, "recovers_at_mm": 19.0,

@@ -26,6 +26,9 @@ from vcsim.sweep import map_tasks
 from vcsim.targets import make_target
 
 NAME = "tradeoff"
+SWEEPS = True
+SETS = ("mask.pixels_per_pinhole",)
+QUICK_SETS = ("panel.width_px", "panel.height_px")
 DEFAULT_CONFIG = "ipod-touch4"
 HEADER = ["k", "views_in_pupil", "bias", "contrast", "psnr_db"]
 KS = (2, 3, 4, 5, 6)

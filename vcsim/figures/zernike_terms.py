@@ -29,6 +29,9 @@ from vcsim.solvers.singlelayer import prefilter
 from vcsim.targets import make_target
 
 NAME = "zernike-terms"
+SWEEPS = False
+SETS = ("eye.model", "eye.focus_mm", "eye.prescription_d", "eye.zernike_um")
+QUICK_SETS = ("panel.width_px", "panel.height_px")
 HEADER = ["term", "j", "rms_um", "psnr_db_single", "psnr_db_lightfield", "psnr_db_rendered", "agreement_db"]
 DEFAULT_CONFIG = "ipod-touch4"
 RMS_UM = 1.0

@@ -54,7 +54,7 @@ def use_variant(variant: str | None = None):
         if importlib.util.find_spec("mitsuba") is None:
             raise VcsimError("Mitsuba 3 is not installed; pip install mitsuba") from None
         raise VcsimError(f"Mitsuba 3 is installed but failed to load: {one_line(exc)}") from None
-    variant = variant or default_variant()
+    variant = default_variant() if variant is None else variant
     if variant not in VARIANTS:
         raise VcsimError(f"unknown Mitsuba variant {variant!r} (known: {', '.join(VARIANTS)})")
     if variant.startswith("llvm") and not _llvm_ok():
@@ -79,6 +79,23 @@ def register_plugins(mi=None) -> None:
 
 ESTIMATORS = ("holes", "film")
 DEFAULT_SAMPLES = {"holes": 1024, "film": 256}     # rays per cell; samples per film pixel
+
+
+def check_render(cfg, *, estimator: str = "holes", samples: int | None = None, passes: int = 8,
+                 film_px_per_cell: int = 3, holes_film: bool = False) -> None:
+    """Refuse (one line) a render :func:`render_perceived` would refuse, before any other work:
+    an unknown estimator, too few samples or passes, rays or a film beyond memory."""
+    from vcsim.render.holes import check_hole_sampling
+    from vcsim.render.photo import check_photograph
+    if estimator not in ESTIMATORS:
+        raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+    if passes < 2:
+        raise VcsimError(f"at least 2 passes are needed for the variance estimate (got {passes})")
+    samples = DEFAULT_SAMPLES[estimator] if samples is None else samples
+    if estimator == "holes":
+        check_hole_sampling(cfg, samples, passes, film_px_per_cell if holes_film else None)
+    else:
+        check_photograph(cfg, samples, passes, film_px_per_cell)
 
 
 def render_perceived(cfg, pattern, *, estimator: str = "holes", samples: int | None = None, seed: int = 0,

@@ -39,7 +39,7 @@ from vcsim.errors import VcsimError
 from vcsim.progress import progress_bar
 from vcsim.render import use_variant
 from vcsim.render.photo import RAY_BYTES, Photograph, check_pattern, pass_statistics
-from vcsim.render.scene import exposure, loaded_scene
+from vcsim.render.scene import exposure, loaded_scene, require_film_memory
 
 MAX_RAYS_PER_LAUNCH = 1 << 23
 
@@ -113,6 +113,23 @@ def rays_per_hole(rays_per_cell: int, passes: int) -> int:
     return math.ceil(math.sqrt(max(1, math.ceil(rays_per_cell / passes)))) ** 2
 
 
+def check_hole_sampling(cfg: DisplayConfig, rays_per_cell: int, passes: int,
+                        film_px_per_cell: int | None = None) -> int:
+    """Refuse (one line, before any work) counts below 1 and launches or films beyond memory;
+    returns the rays per pinhole of one pass."""
+    if rays_per_cell < 1:
+        raise VcsimError(f"rays per cell must be >= 1 (got {rays_per_cell})")
+    if film_px_per_cell is not None and film_px_per_cell < 1:
+        raise VcsimError(f"film pixels per cell must be >= 1 (got {film_px_per_cell})")
+    per_pass = rays_per_hole(rays_per_cell, passes)
+    memory.require(RAY_BYTES * cfg.lightfield_width * per_pass,
+                   f"hole sampling at {per_pass} rays per pinhole per pass ({cfg.lightfield_width} pinholes a launch)")
+    if film_px_per_cell is not None:
+        require_film_memory(cfg.lightfield_width * film_px_per_cell, cfg.lightfield_height * film_px_per_cell,
+                            film_px_per_cell)
+    return per_pass
+
+
 def render_through_holes(cfg: DisplayConfig, pattern: np.ndarray, *, rays_per_cell: int = 1024, seed: int = 0,
                          passes: int = 8, conventional: bool = False, variant: str | None = None,
                          progress: bool = True, film_px_per_cell: int | None = None) -> Photograph:
@@ -131,11 +148,7 @@ def render_through_holes(cfg: DisplayConfig, pattern: np.ndarray, *, rays_per_ce
     display too; this one covers the display's cells only.)
     """
     check_pattern(cfg, pattern, passes)
-    if rays_per_cell < 1:
-        raise VcsimError(f"rays per cell must be >= 1 (got {rays_per_cell})")
-    per_pass = rays_per_hole(rays_per_cell, passes)
-    memory.require(RAY_BYTES * cfg.lightfield_width * per_pass,
-                   f"hole sampling at {per_pass} rays per pinhole per pass ({cfg.lightfield_width} pinholes a launch)")
+    per_pass = check_hole_sampling(cfg, rays_per_cell, passes, film_px_per_cell)
     mi = use_variant(variant)
     if mi.variant().startswith("scalar"):
         raise VcsimError("hole sampling traces millions of rays at once and needs a vectorised Mitsuba variant "
@@ -146,8 +159,6 @@ def render_through_holes(cfg: DisplayConfig, pattern: np.ndarray, *, rays_per_ce
     chunks = np.array_split(np.arange(cfg.lightfield_height),
                             math.ceil(cfg.lightfield_height / rows_per_launch))
     sub = film_px_per_cell or 1
-    if sub < 1:
-        raise VcsimError(f"film pixels per cell must be >= 1 (got {film_px_per_cell})")
     h, w = cfg.lightfield_height, cfg.lightfield_width
     start = time.perf_counter()
     estimates, film = [], None

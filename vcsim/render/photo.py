@@ -62,6 +62,17 @@ def film_to_perceived(cfg: DisplayConfig, film: Film, image: np.ndarray, scale: 
     return np.einsum("ir,rc...,jc->ij...", ay, image, ax, optimize=True) / scale
 
 
+def check_photograph(cfg: DisplayConfig, spp: int, passes: int, film_px_per_cell: int = 3) -> Film:
+    """Refuse (one line, before any work) too few samples and a film or launch beyond memory;
+    returns the film."""
+    if spp < passes:
+        raise VcsimError(f"samples per pixel must be >= the number of passes ({passes}), got {spp}")
+    film = film_for(cfg, film_px_per_cell)
+    memory.require(RAY_BYTES * film.width * film.height * (spp // passes),
+                   f"a {film.width}x{film.height} photograph at {spp // passes} samples per pixel per pass")
+    return film
+
+
 def render_photograph(cfg: DisplayConfig, pattern: np.ndarray, *, spp: int = 64, seed: int = 0, passes: int = 8,
                       conventional: bool = False, film_px_per_cell: int = 3, variant: str | None = None,
                       progress: bool = True) -> Photograph:
@@ -86,11 +97,7 @@ def render_photograph(cfg: DisplayConfig, pattern: np.ndarray, *, spp: int = 64,
         each pass's estimate.
     """
     check_pattern(cfg, pattern, passes)
-    if spp < passes:
-        raise VcsimError(f"samples per pixel must be >= the number of passes ({passes}), got {spp}")
-    film = film_for(cfg, film_px_per_cell)
-    memory.require(RAY_BYTES * film.width * film.height * (spp // passes),
-                   f"a {film.width}x{film.height} photograph at {spp // passes} samples per pixel per pass")
+    film = check_photograph(cfg, spp, passes, film_px_per_cell)
     mi = use_variant(variant)
     scale = exposure(cfg, conventional)
     start = time.perf_counter()
