@@ -19,7 +19,7 @@ import pytest
 
 from vcsim.cli import main
 from vcsim.config import load_config
-from vcsim.imageio import write_exr
+from vcsim.images.io import write_exr
 
 SMALL = ["--set", "panel.width_px=100", "--set", "panel.height_px=80"]   # 20 x 16 pinholes
 IPOD = ["ipod-touch4"]
@@ -362,7 +362,7 @@ def _scratch(root: Path) -> None:
     import OpenEXR
     from PIL import Image
 
-    from vcsim.imageio import write_png
+    from vcsim.images.io import write_png
     cfg = load_config("ipod-touch4")
     rng = np.random.default_rng(0)
     write_exr(root / "pattern.exr", rng.random((cfg.panel.height_px, cfg.panel.width_px)))
@@ -465,7 +465,7 @@ def test_grey_alpha_png_reads_as_grey(tmp_path):
     """An LA PNG is grey + alpha: it reads as one grey channel, the same on every read."""
     import imageio.v3
 
-    from vcsim.imageio import read_image, srgb_to_linear
+    from vcsim.images.io import read_image, srgb_to_linear
     grey = np.arange(12, dtype=np.uint8).reshape(3, 4) * 20
     imageio.v3.imwrite(tmp_path / "la.png", np.dstack([grey, np.full_like(grey, 255)]))
     image = read_image(tmp_path / "la.png")
@@ -475,7 +475,7 @@ def test_grey_alpha_png_reads_as_grey(tmp_path):
 
 def test_own_perceived_output_is_accepted_as_a_pattern(tmp_path):
     """float32 round-off above 1 (e.g. 1.0000004) is within the stated tolerance and clipped."""
-    from vcsim.imageio import RADIANCE_TOLERANCE, check_radiance
+    from vcsim.images.io import RADIANCE_TOLERANCE, check_radiance
     image = np.array([[0.5, 1.0000004], [0.0, -1e-7]])
     out = check_radiance(image, "pattern")
     assert out.max() == 1.0 and out.min() == 0.0
@@ -484,7 +484,7 @@ def test_own_perceived_output_is_accepted_as_a_pattern(tmp_path):
 
 
 def test_json_has_no_bare_infinity_and_says_why():
-    from vcsim.outputs import json_text
+    from vcsim.util.outputs import json_text
     data = json.loads(json_text({"prefiltered": {"psnr_db": float("inf"), "ssim": 1.0}, "x": [float("nan")]}))
     assert data["prefiltered"] == {"psnr_db": None, "ssim": 1.0} and data["x"] == [None]
     assert data["null_because"] == {"prefiltered.psnr_db": "+inf: identical to the reference over the judged "

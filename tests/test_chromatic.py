@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vcsim import metrics
 from vcsim.config import channel_configs, load_config
-from vcsim.projection import LightFieldProjection, judged_cells
+from vcsim.images import metrics
+from vcsim.images.targets import make_target
+from vcsim.projection import ChannelProjection, LightFieldProjection, judged_cells
 from vcsim.render import render_perceived
 from vcsim.solvers import solve
-from vcsim.solvers.chromatic import ChannelProjection
-from vcsim.targets import make_target
 
 
 def thibos_rx(nm):

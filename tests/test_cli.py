@@ -7,7 +7,7 @@ import pytest
 
 from vcsim.cli import main
 from vcsim.config import load_config
-from vcsim.imageio import read_image, write_exr
+from vcsim.images.io import read_image, write_exr
 from vcsim.projection import LightFieldProjection
 
 SMALL = ["--set", "panel.width_px=100", "--set", "panel.height_px=80"]

@@ -131,6 +131,6 @@ def test_a_utf8_bom_config_loads_like_the_same_file_without(tmp_path):
 
 
 def test_memory_estimates_beyond_any_float_are_said_in_words():
-    from vcsim.memory import format_bytes
+    from vcsim.util.memory import format_bytes
     assert format_bytes(float("inf")) == "more bytes than any machine has"
     assert format_bytes(3 * 2**40) == "3 TiB" and format_bytes(5 * 2**50) == "5 PiB"

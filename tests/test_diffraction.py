@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from vcsim import projection
 from vcsim.config import Optics, load_config
-from vcsim.diffraction import _sinc2_potential_exact, sinc2_potential, strip_widths
 from vcsim.errors import VcsimError
-from vcsim.projection import LightFieldProjection, Quadrature, interior_cells
+from vcsim.optics.wave import _sinc2_potential_exact, sinc2_potential, strip_widths
+from vcsim.projection import LightFieldProjection, Quadrature, assembly, interior_cells
+from vcsim.projection.wave_tables import Wave
 
 CROP = ["panel.width_px=120", "panel.height_px=100"]
 
@@ -130,8 +130,8 @@ def test_aberrated_eye_is_assembled_explicitly_with_the_same_contract(monkeypatc
     assert abs(np.sum(P.apply(x) * y) - np.sum(x * P.adjoint(y))) <= 1e-12 * np.sum(P.apply(x) * y)
     # and its short-wavelength limit (the eye refuses such a wavelength: shorten the wave's own)
     G = LightFieldProjection(cfg, dtype=np.float64).sparse()
-    of = projection._Wave.of.__func__
-    monkeypatch.setattr(projection._Wave, "of", classmethod(
+    of = Wave.of.__func__
+    monkeypatch.setattr(Wave, "of", classmethod(
         lambda cls, c, q: dataclasses.replace(of(cls, c, q), k=of(cls, c, q).k * 1e4)))
     short = LightFieldProjection(wave(cfg), dtype=np.float64).sparse()
     assert abs(short - G).max() < 1e-4 * abs(G).max()
@@ -169,7 +169,7 @@ def test_the_kronecker_non_zero_bound_does_not_overflow():
     per_term = 60_000
     ay = np.arange(0, 2 * h + 1, dtype=np.int32) * np.int32(per_term // h)      # R = 2 terms of h rows
     ax = np.arange(0, 2 * w + 1, dtype=np.int32) * np.int32(per_term // w)
-    assert projection.kronecker_nnz_bound(ay, ax, h, w) == 2 * per_term**2 > 2**31
+    assert assembly.kronecker_nnz_bound(ay, ax, h, w) == 2 * per_term**2 > 2**31
     P = LightFieldProjection(load_config("ipod-touch4", ["panel.width_px=100", "panel.height_px=80",
                                                          "optics.diffraction=wave"]))
     terms = P._terms

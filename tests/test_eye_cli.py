@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from vcsim.cli import main
-from vcsim.imageio import read_image
+from vcsim.images.io import read_image
 
 
 def run_json(capsys, *argv):

@@ -9,7 +9,7 @@ import pytest
 from vcsim.errors import VcsimError
 from vcsim.eyes import Eye, ThinLensEye, ZernikeEye, make_eye, pupil_cell_slopes
 from vcsim.eyes import zernike as zk
-from vcsim.eyes.chromatic import chromatic_difference_d
+from vcsim.eyes.chromatic_aberration import chromatic_difference_d
 
 S3, S6 = math.sqrt(3.0), math.sqrt(6.0)
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from vcsim.cli import main
-from vcsim.imageio import read_image
-from vcsim.metrics import flip_score
+from vcsim.images.io import read_image
+from vcsim.images.metrics import flip_score
+from vcsim.images.targets import make_target
 from vcsim.solvers.singlelayer import perceived
-from vcsim.targets import make_target
 
 SMALL = ["--set", "panel.width_px=160", "--set", "panel.height_px=120"]
 

@@ -16,8 +16,8 @@ import pytest
 
 from vcsim.cli import main
 from vcsim.config import load_config
-from vcsim.imageio import write_exr
-from vcsim.outputs import is_marked
+from vcsim.images.io import write_exr
+from vcsim.util.outputs import is_marked
 
 SMALL = load_config("ipod-touch4", ["panel.width_px=100", "panel.height_px=80"])
 ROUND = ["--set", "mask.pinhole_shape=circle"]

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from vcsim.errors import VcsimError
-from vcsim.imageio import check_radiance, linear_to_srgb, read_image, srgb_to_linear, write_exr, write_png
-from vcsim.outputs import Outputs, is_marked
+from vcsim.images.io import check_radiance, linear_to_srgb, read_image, srgb_to_linear, write_exr, write_png
+from vcsim.util.outputs import Outputs, is_marked
 
 
 def test_exr_round_trip_is_exact_in_float32(tmp_path, rng):

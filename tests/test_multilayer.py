@@ -5,7 +5,8 @@ import pytest
 
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
-from vcsim.metrics import michelson_contrast
+from vcsim.images.metrics import michelson_contrast
+from vcsim.images.targets import make_target
 from vcsim.optics import focus_for_blur
 from vcsim.solvers.multilayer import (
     PARTITIONS,
@@ -17,7 +18,6 @@ from vcsim.solvers.multilayer import (
     solve_multilayer,
 )
 from vcsim.solvers.singlelayer import blur_diameter_px, prefilter
-from vcsim.targets import make_target
 
 SEED_GAIN = 1.44            # the seed: two layers give ~ +44 % contrast over one, on average
 

@@ -16,9 +16,9 @@ import pytest
 
 from vcsim.cli import main
 from vcsim.errors import VcsimError
-from vcsim.imageio import write_exr, write_png
+from vcsim.images.io import write_exr, write_png
 from vcsim.junit import JUnitCase, write_junit
-from vcsim.outputs import STAGING_PREFIX, STAMP, Outputs, is_marked, marked, read_stamp
+from vcsim.util.outputs import STAGING_PREFIX, STAMP, Outputs, is_marked, marked, read_stamp
 
 SMALL = ["ipod-touch4", "--set", "panel.width_px=100", "--set", "panel.height_px=80"]
 REFS = Path(__file__).resolve().parents[1] / "validation" / "refs"
@@ -152,7 +152,7 @@ def test_outputs_follow_the_umask(tmp_path):
 
 
 _CLAIM_AND_WAIT = ("import sys, time\n"
-                   "from vcsim.outputs import Outputs, terminate_on_sigterm\n"
+                   "from vcsim.util.outputs import Outputs, terminate_on_sigterm\n"
                    "terminate_on_sigterm()\n"
                    "with Outputs() as out:\n"
                    "    (out.folder(sys.argv[1]) / 'part.exr').write_bytes(b'x')\n"

@@ -5,12 +5,12 @@ import pytest
 from conftest import small_config
 
 from vcsim.errors import VcsimError
-from vcsim.metrics import psnr_db
+from vcsim.images.metrics import psnr_db
+from vcsim.images.patterns import uncorrected_pattern
+from vcsim.images.targets import make_target
 from vcsim.optics import refracted_offset
 from vcsim.projection import LightFieldProjection, judged_cells
-from vcsim.solvers import uncorrected_pattern
 from vcsim.solvers.predistortion import _inverse_refracted_offset, predistort, seen_cell, solve_predistortion
-from vcsim.targets import make_target
 
 
 @pytest.mark.parametrize("index", [1.0, 1.49])

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from conftest import monte_carlo_perceived, small_config
 
+from vcsim.images.patterns import uncorrected_pattern
 from vcsim.optics import refracted_offset
 from vcsim.projection import LightFieldProjection, Quadrature
-from vcsim.raysampled import sampled_projection
-from vcsim.solvers import uncorrected_pattern
+from vcsim.projection.raysampled import sampled_projection
 
 CASES = {
     "air, on axis": (),

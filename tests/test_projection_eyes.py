@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from conftest import monte_carlo_perceived, small_config
 
-from vcsim.config import eye_model
-from vcsim.eyes import ZernikeEye
+from vcsim.eyes import ZernikeEye, eye_model
 from vcsim.eyes import zernike as zk
-from vcsim.projection import LightFieldProjection, Quadrature, interior_cells, reduced_eye
+from vcsim.eyes.reduced import reduced_eye
+from vcsim.projection import LightFieldProjection, Quadrature, interior_cells
 
 
 def zernike_config(pinholes: int, coefficients: dict[int, float], *overrides: str):

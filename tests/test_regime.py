@@ -8,11 +8,12 @@ from conftest import small_config
 
 from vcsim.cli import main
 from vcsim.config import load_config
+from vcsim.images.patterns import uncorrected_pattern
+from vcsim.images.targets import make_target
 from vcsim.optics import view_spacing_mm, viewing_zone_mm, views_in_pupil
+from vcsim.optics.regime import misalignment_flags, regime_flags
 from vcsim.projection import LightFieldProjection
-from vcsim.regime import misalignment_flags, regime_flags
-from vcsim.solvers import solve, uncorrected_pattern
-from vcsim.targets import make_target
+from vcsim.solvers import solve
 
 
 def kinds(flags):

@@ -8,7 +8,7 @@ import pytest
 
 from vcsim.cli import main
 from vcsim.config import load_config
-from vcsim.imageio import read_image, write_exr
+from vcsim.images.io import read_image, write_exr
 from vcsim.regress import (
     CASES,
     case_config,

@@ -7,7 +7,7 @@ import pytest
 
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
-from vcsim.imageio import read_image
+from vcsim.images.io import read_image
 from vcsim.projection import LightFieldProjection
 from vcsim.render import use_variant
 from vcsim.render.holes import render_through_holes
@@ -141,9 +141,9 @@ def test_checked_in_scenes_are_what_the_generator_writes(name, overrides):
 def test_a_checked_in_scene_renders_out_of_the_box(name):
     """Loaded as plain Mitsuba would (no ``pattern`` given): the default texture is there and shows
     the uncorrected camera image, at the analytic brightness and where the model puts it."""
+    from vcsim.images.patterns import uncorrected_pattern
     from vcsim.render.photo import film_to_perceived
     from vcsim.render.scene import exposure, film_for
-    from vcsim.solvers import uncorrected_pattern
     mi = use_variant()
     cfg = checked_in_config(name)
     film = np.array(mi.render(mi.load_file(str(SCENES / f"{name}.xml"), spp=8)), dtype=np.float64)
@@ -158,7 +158,7 @@ def test_a_checked_in_scene_renders_out_of_the_box(name):
 
 
 def test_a_checked_in_scene_renders_in_plain_mitsuba(tmp_path):
-    from vcsim.imageio import write_exr
+    from vcsim.images.io import write_exr
     mi = use_variant()
     write_exr(tmp_path / "white.exr", np.ones((640, 960, 3), np.float32))
     scene = mi.load_file(str(SCENES / "ipod-touch4.xml"), pattern=str(tmp_path / "white.exr"), spp=2)

@@ -1,7 +1,7 @@
 """The Mitsuba sensors of the Zernike and schematic eyes (vcsim/render/sensors.py) against the models.
 
 Renders are 20 x 16 pinhole crops of the iPod; every comparison is the project's per-cell Z-test
-(:func:`vcsim.metrics.cell_z_test`, Student-t with the passes' degrees of freedom) and comes with a
+(:func:`vcsim.images.metrics.cell_z_test`, Student-t with the passes' degrees of freedom) and comes with a
 control the same test must reject, so that each test can fail.
 """
 
@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from vcsim import metrics
-from vcsim.config import eye_model, load_config
-from vcsim.eyes import ThinLensEye, geometric_psf, navarro_eye
+from vcsim.config import load_config
+from vcsim.eyes import ThinLensEye, eye_model, geometric_psf, navarro_eye
+from vcsim.images import metrics
 from vcsim.projection import LightFieldProjection
 from vcsim.render import render_perceived
 from vcsim.render.scene import Film, loaded_scene, scene_xml, sensor_xml

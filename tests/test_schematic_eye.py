@@ -8,9 +8,10 @@ import pytest
 
 from vcsim.errors import VcsimError
 from vcsim.eyes import SchematicEye, ZernikeEye, camera_singlet, make_eye, navarro_eye, navarro_surfaces
-from vcsim.eyes.chromatic import chromatic_difference_d
-from vcsim.eyes.navarro import VITREOUS_1985_MM, navarro_index
-from vcsim.eyes.surfaces import Material, OpticalSystem, Surface, drjit_namespace
+from vcsim.eyes.chromatic_aberration import chromatic_difference_d
+from vcsim.eyes.materials import Material, navarro_index
+from vcsim.eyes.navarro import VITREOUS_1985_MM
+from vcsim.eyes.surfaces import OpticalSystem, Surface, drjit_namespace
 
 S3, S5, S7 = math.sqrt(3.0), math.sqrt(5.0), math.sqrt(7.0)
 

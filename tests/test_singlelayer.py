@@ -5,10 +5,10 @@ import pytest
 
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
-from vcsim.metrics import michelson_contrast
+from vcsim.images.metrics import michelson_contrast
+from vcsim.images.targets import make_target
 from vcsim.optics import JINC_FIRST_ZERO, circle_of_confusion_mm
 from vcsim.solvers.singlelayer import METHODS, blur_diameter_px, disk_kernel, jinc_mtf, otf, perceived, prefilter
-from vcsim.targets import make_target
 
 
 def interior(shape, margin):

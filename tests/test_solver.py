@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 from conftest import small_config
 
-from vcsim import metrics
 from vcsim.errors import VcsimError
+from vcsim.images import metrics
+from vcsim.images.patterns import scaled_target, uncorrected_pattern
+from vcsim.images.targets import make_target
 from vcsim.projection import LightFieldProjection
-from vcsim.solvers import scaled_target, solve, uncorrected_pattern
-from vcsim.targets import make_target
+from vcsim.solvers import solve
 
 
 @pytest.fixture(scope="module")

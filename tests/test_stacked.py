@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 from conftest import small_config
 
-from vcsim import metrics
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
+from vcsim.images import metrics
+from vcsim.images.patterns import scaled_target
+from vcsim.images.targets import make_target
 from vcsim.optics import view_spacing_mm, viewing_zone_mm
-from vcsim.projection import LightFieldProjection, judged_cells
-from vcsim.solvers import StackedProjection, distance_configs, offset_configs, scaled_target, solve, solve_stacked
-from vcsim.targets import make_target
+from vcsim.projection import LightFieldProjection, StackedProjection, distance_configs, judged_cells, offset_configs
+from vcsim.solvers import solve, solve_stacked
 
 
 def tablet(pinholes):

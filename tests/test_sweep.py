@@ -13,7 +13,7 @@ from dask.distributed import LocalCluster
 from vcsim.cli import main
 from vcsim.errors import VcsimError
 from vcsim.figures import make_figure
-from vcsim.sweep import Sweep, map_tasks
+from vcsim.util.sweep import Sweep, map_tasks
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])   # workers cannot import tests/
 
@@ -71,11 +71,12 @@ _SOLVE = """
 import hashlib, sys
 from concurrent.futures import ThreadPoolExecutor
 import vcsim.projection as projection
+import vcsim.projection.assembly as assembly
 from vcsim.config import load_config
 from vcsim.solvers import solve
-from vcsim.targets import make_target
+from vcsim.images.targets import make_target
 blocks = int(sys.argv[1])
-projection._THREADS, projection._POOL = blocks, ThreadPoolExecutor(blocks) if blocks > 1 else None
+assembly._THREADS, assembly._POOL = blocks, ThreadPoolExecutor(blocks) if blocks > 1 else None
 P = projection.LightFieldProjection(load_config("tablet-300ppi").cropped(24))
 result = solve(P, make_target("camera", 24, 24), bias=0.2)
 print(len(P._blocks), hashlib.sha256(P.matrix.data.tobytes()).hexdigest(),

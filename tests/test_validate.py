@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from scipy.stats import t as student_t
 
-from vcsim import metrics
 from vcsim.cli import main
 from vcsim.config import load_config
-from vcsim.imageio import read_image, write_exr
+from vcsim.images import metrics
+from vcsim.images.io import read_image, write_exr
+from vcsim.images.targets import make_target
 from vcsim.junit import JUnitCase, write_junit
 from vcsim.projection import LightFieldProjection
-from vcsim.targets import make_target
 from vcsim.validate import CASES, run_validation, write_validation, write_validation_junit
 
 SMALL = ["--set", "panel.width_px=160", "--set", "panel.height_px=120"]
@@ -277,7 +277,7 @@ def test_metrics_json_is_strict_and_carries_the_provenance(right):
 
 
 def test_infinite_figures_become_null_with_a_reason():
-    from vcsim.outputs import json_text
+    from vcsim.util.outputs import json_text
     text = json_text({"a": {"agreement_psnr_db": math.inf, "x": [1.0, math.nan]}, "b": np.float32(2.5)})
     data = _strict_json(text)
     assert data["a"]["agreement_psnr_db"] is None and "identical" in data["null_because"]["a.agreement_psnr_db"]

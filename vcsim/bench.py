@@ -26,12 +26,12 @@ from functools import partial
 import numpy as np
 
 from vcsim.config import DisplayConfig, apply_overrides, from_dict, load_config
-from vcsim.projection import LightFieldProjection, judged_cells
-from vcsim.raysampled import sampled_projection
-from vcsim.report import with_diffraction
-from vcsim.solvers.chromatic import colour_target, projection_for
-from vcsim.solvers.lightfield import scaled_target, solve_fast, solve_lbfgsb
-from vcsim.targets import make_target
+from vcsim.images.patterns import colour_target, scaled_target
+from vcsim.images.targets import make_target
+from vcsim.projection import LightFieldProjection, judged_cells, projection_for
+from vcsim.projection.raysampled import sampled_projection
+from vcsim.solvers.lightfield import solve_fast, solve_lbfgsb
+from vcsim.solvers.methods import with_diffraction
 
 
 def _timed(fn):
@@ -312,8 +312,8 @@ def bench_render(config: str | None = None, overrides=(), *, quick: bool = False
     records with :data:`RENDER_CSV_COLUMNS`. See the comment above for what is measured.
     """
     from vcsim.errors import VcsimError
-    from vcsim.progress import progress_bar
     from vcsim.solvers import solve
+    from vcsim.util.progress import progress_bar
 
     if passes < 2:
         raise VcsimError(f"at least 2 passes are needed for the variance estimate (got {passes})")
@@ -621,9 +621,9 @@ def bench_eye(config: str = "ipod-touch4", overrides=(), *, repeats: int = 3, se
 
     Returns {"rows": [...], "models": {...}, ...}; rows have :data:`EYE_CSV_COLUMNS`.
     """
-    from vcsim.progress import progress_bar
     from vcsim.render import render_perceived
     from vcsim.solvers import solve
+    from vcsim.util.progress import progress_bar
     bar = progress_bar(len(EYE_MODELS) * 9, "bench eye", enabled=progress)
     rows, models = [], {}
     for name, sets in EYE_MODELS.items():
@@ -691,7 +691,7 @@ def write_bench_eye(out, result: dict) -> None:
     from pathlib import Path
 
     from vcsim.figures.common import plt
-    from vcsim.outputs import json_text
+    from vcsim.util.outputs import json_text
     out = Path(out)
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.6))
     for name, m in result["models"].items():

@@ -1,7 +1,7 @@
 """The ``vcsim`` command line: parse, call the library, print.
 
 Every error is one line on stderr, ``vcsim: error: ...``, with exit status 2; every output is
-claimed (:mod:`vcsim.outputs`) before any work starts.
+claimed (:mod:`vcsim.util.outputs`) before any work starts.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 from vcsim import __version__
 from vcsim.config import PRESETS, VISIBLE_NM, DisplayConfig, load_config
 from vcsim.errors import VcsimError, one_line
-from vcsim.outputs import Outputs, json_text, public_path, terminate_on_sigterm
+from vcsim.util.outputs import Outputs, json_text, public_path, terminate_on_sigterm
 
 REFS = Path("validation/refs")     # the regression references: never an output folder
 
@@ -121,7 +121,7 @@ def _print_flags(report: dict) -> None:
 
 
 def _read_pattern(path, cfg: DisplayConfig) -> np.ndarray:
-    from vcsim.imageio import check_radiance, read_image
+    from vcsim.images.io import check_radiance, read_image
     pattern = read_image(path)
     want = (cfg.panel.height_px, cfg.panel.width_px)
     if pattern.shape[:2] != want:
@@ -131,7 +131,7 @@ def _read_pattern(path, cfg: DisplayConfig) -> np.ndarray:
 
 
 def _read_target(spec: str, cfg: DisplayConfig, resize: bool) -> np.ndarray:
-    from vcsim.targets import read_target
+    from vcsim.images.targets import read_target
     return read_target(spec, cfg.lightfield_width, cfg.lightfield_height, resize=resize)
 
 
@@ -151,7 +151,7 @@ def cmd_info(args) -> None:
 
 
 def cmd_config(args) -> None:
-    from vcsim.outputs import marked
+    from vcsim.util.outputs import marked
     cfg = _config(args)
     text = cfg.to_toml()
     if not args.output:
@@ -186,7 +186,7 @@ def _wavelength(text: str) -> float:
 
 
 def cmd_eye(args) -> None:
-    from vcsim.eye_report import eye_summary
+    from vcsim.reports.eye import eye_summary
     cfg = _config(args)
     summary = eye_summary(cfg, args.wavelength_nm)
     if args.json:
@@ -209,7 +209,7 @@ def cmd_eye(args) -> None:
 
 
 def cmd_psf(args) -> None:
-    from vcsim.eye_report import write_psf
+    from vcsim.reports.eye import write_psf
     with _outputs(args) as out:
         folder = out.folder(args.out)
         s = write_psf(_config(args), folder, args.wavelength_nm)
@@ -236,7 +236,7 @@ def _parse_eye(sub) -> None:
 # ---- forward / solve -------------------------------------------------------------------------
 
 def cmd_forward(args) -> None:
-    from vcsim.imageio import write_exr, write_png
+    from vcsim.images.io import write_exr, write_png
     from vcsim.projection import LightFieldProjection
     with _outputs(args) as out:
         exr, png = out.file(args.out, "exr"), args.png and out.file(args.png, "png")
@@ -250,8 +250,8 @@ def cmd_forward(args) -> None:
 
 
 def cmd_solve(args) -> None:
-    from vcsim.imageio import write_exr
-    from vcsim.report import solve_method
+    from vcsim.images.io import write_exr
+    from vcsim.solvers.methods import solve_method
     stem = Path(args.out).with_suffix("")
     layer_paths = [f"{stem}.layer{i + 1}.exr" for i in range(args.layers)] if args.method == "multilayer" else []
     with _outputs(args) as out:
@@ -291,8 +291,8 @@ def cmd_solve(args) -> None:
 
 
 def _parse_solve(sub) -> None:
-    from vcsim.report import SOLVE_METHODS
-    from vcsim.targets import TARGETS
+    from vcsim.images.targets import TARGETS
+    from vcsim.solvers.methods import SOLVE_METHODS
     p = sub.add_parser("forward", help="perceived image of a panel pattern (analytic model)")
     _add_config(p)
     p.add_argument("pattern", help="panel pattern, EXR (linear) or PNG (sRGB), k h x k w")
@@ -334,7 +334,7 @@ def _parse_solve(sub) -> None:
 # ---- demo (the analytic-only quick look) -----------------------------------------------------
 
 def cmd_demo(args) -> None:
-    from vcsim.report import write_demo
+    from vcsim.reports.demo import write_demo
     with _outputs(args) as out:
         folder = out.folder(args.out)
         summary = write_demo(_config(args), args.target, folder, bias=args.bias)
@@ -395,7 +395,7 @@ def cmd_scene(args) -> None:
 
 
 def cmd_render(args) -> None:
-    from vcsim.imageio import write_exr
+    from vcsim.images.io import write_exr
     from vcsim.render.photo import render_photograph
     stem = Path(args.output).with_suffix("")
     perceived_path = args.perceived or f"{stem}.perceived.exr"

@@ -27,6 +27,7 @@ from pathlib import Path
 import tomli_w
 
 from vcsim.errors import VcsimError, one_line
+from vcsim.eyes.build import eye_model, make_eye
 
 PRESETS = ("ipod-touch4", "tablet-300ppi", "ipod-touch4-camera")
 PINHOLE_SHAPES = ("square", "circle")
@@ -137,7 +138,7 @@ class Eye:
 @dataclass(frozen=True)
 class Optics:
     """How light crosses the mask: ``diffraction`` = ``none`` (geometric optics, the default) or
-    ``wave`` (each pinhole diffracts at the eye's wavelength, :mod:`vcsim.diffraction`)."""
+    ``wave`` (each pinhole diffracts at the eye's wavelength, :mod:`vcsim.optics.wave`)."""
 
     diffraction: str = "none"
 
@@ -380,7 +381,6 @@ def _resolve_schematic(eye: dict) -> dict:
         raise VcsimError("eye.accommodation_d applies to the Navarro eye, not to an eye.surface table")
     for key in ("pupil_mm", "distance_mm"):
         _require(isinstance(eye.get(key), float) and eye[key] > 0, f"eye.{key} must be > 0 (got {eye.get(key)})")
-    from vcsim.eyes import make_eye
     common = {"pupil_mm": eye["pupil_mm"], "distance_mm": eye["distance_mm"],
               "wavelength_nm": eye.get("wavelength_nm", 555.0)}
     if eye.get("surface"):
@@ -396,35 +396,12 @@ def _resolve_schematic(eye: dict) -> dict:
     return eye
 
 
-def eye_model(eye: Eye, wavelength_nm: float | None = None):
-    """The :class:`vcsim.eyes.Eye` that ``eye`` describes, at ``wavelength_nm`` (default its own).
-
-    Every consumer (the projection, the Mitsuba sensors and hole sampler, the PSFs, ``vcsim eye``)
-    asks this one object where a ray lands; a new model touches :mod:`vcsim.eyes` and this switch.
-    """
-    from vcsim.eyes import make_eye
-    nm = eye.wavelength_nm if wavelength_nm is None else wavelength_nm
-    common = {"pupil_mm": eye.pupil_mm, "distance_mm": eye.distance_mm}
-    if eye.model == "thin-lens":
-        model = make_eye("thin-lens", **common, focus_mm=eye.focus_mm, reference_nm=eye.wavelength_nm)
-    elif eye.model == "zernike":
-        model = make_eye("zernike", **common, focus_mm=eye.focus_mm, zernike_um=eye.zernike_um,
-                         cylinder_d=eye.cylinder_d, axis_deg=eye.axis_deg or 0.0, reference_nm=eye.wavelength_nm)
-    elif eye.surface:
-        model = make_eye("schematic", **common, surfaces=[dict(row) for row in eye.surface],
-                         wavelength_nm=eye.wavelength_nm, focus_mm=eye.focus_mm)
-    else:
-        model = make_eye("schematic", **common, accommodation_d=eye.accommodation_d,
-                         wavelength_nm=eye.wavelength_nm)
-    return model if nm == eye.wavelength_nm else model.at_wavelength(nm)
-
-
 def channel_configs(cfg: DisplayConfig) -> list[DisplayConfig]:
     """The monochromatic displays a chromatic eye sees, one per colour channel (R, G, B).
 
     Each is ``cfg`` with the eye at its primary's wavelength (``panel.primaries_nm``) and
     ``chromatic`` off: the thin-lens and Zernike eyes refocus by the chromatic-eye defocus law
-    (:mod:`vcsim.eyes.chromatic`, Thibos et al. 1992) and keep their higher-order terms; the
+    (:mod:`vcsim.eyes.chromatic_aberration`, Thibos et al. 1992) and keep their higher-order terms; the
     schematic eye keeps its accommodation and its media disperse.
     """
     out = []

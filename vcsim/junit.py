@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vcsim.errors import VcsimError
-from vcsim.outputs import atomic_file, marked
+from vcsim.util.outputs import atomic_file, marked
 
 
 @dataclass
@@ -40,7 +40,7 @@ def write_junit(path, suite: str, cases: Iterable[JUnitCase], *, properties: Map
     """Write ``cases`` as one JUnit test suite named ``suite`` to ``path`` (replaced atomically).
 
     Returns the path. The parent folder must exist (the CLI claims ``path`` first,
-    :class:`vcsim.outputs.Outputs`); the file is marked as vcsim's (:func:`vcsim.outputs.marked`) and
+    :class:`vcsim.util.outputs.Outputs`); the file is marked as vcsim's (:func:`vcsim.util.outputs.marked`) and
     gets the user's normal permissions.
     """
     cases = list(cases)

@@ -12,11 +12,11 @@ The test (the approach of Mitsuba's own render tests, per light-field cell):
     z = (test - ref) / sqrt(var (1 + 1 / K)),   p = 2 (1 - Phi(|z|))
 
 and with m cells the Sidak-corrected level is alpha_s = 1 - (1 - alpha)^(1/m), alpha = 1%. A
-render passes when at most ``vcsim.metrics.MAX_FAILING_FRACTION`` (0.2%) of its cells have
+render passes when at most ``vcsim.images.metrics.MAX_FAILING_FRACTION`` (0.2%) of its cells have
 p < alpha_s (which catches local errors: a shifted mask, a wrong pixel mapping) and the mean z
-over all cells stays within ``vcsim.metrics.GLOBAL_Z`` (4) standard errors (which catches small
+over all cells stays within ``vcsim.images.metrics.GLOBAL_Z`` (4) standard errors (which catches small
 global errors no single cell can show: a 1% exposure change). The test itself is
-:func:`vcsim.metrics.cell_z_test`, shared with ``vcsim validate``.
+:func:`vcsim.images.metrics.cell_z_test`, shared with ``vcsim validate``.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ import numpy as np
 
 from vcsim.config import DisplayConfig, load_config
 from vcsim.errors import VcsimError, one_line
-from vcsim.imageio import read_image, write_exr
-from vcsim.metrics import ZTest, cell_z_test
+from vcsim.images.io import read_image, write_exr
+from vcsim.images.metrics import ZTest, cell_z_test
+from vcsim.images.targets import make_target
 from vcsim.projection import LightFieldProjection
 from vcsim.solvers import solve
-from vcsim.targets import make_target
 
 DEFAULT_REFS = Path("validation/refs")
 
@@ -48,12 +48,12 @@ CASES = {
 }
 
 
-Comparison = ZTest          # the outcome of one regression comparison (vcsim.metrics.ZTest)
+Comparison = ZTest          # the outcome of one regression comparison (vcsim.images.metrics.ZTest)
 
 
 def compare(test: np.ndarray, reference: np.ndarray, variance: np.ndarray, renders: int) -> Comparison:
     """Per-cell Z-test of ``test`` against the mean of ``renders`` like it, Sidak-corrected
-    (:func:`vcsim.metrics.cell_z_test`; the reference's own noise adds ``variance / renders``)."""
+    (:func:`vcsim.images.metrics.cell_z_test`; the reference's own noise adds ``variance / renders``)."""
     variance = variance * (1.0 + 1.0 / renders)
     if np.any(variance <= 0):
         raise VcsimError("reference variance has non-positive cells: the references must be rendered again")
@@ -87,12 +87,12 @@ def update_references(refs: Path, folders: dict[str, Path], variant: str | None 
     """(Re-)render the references of the cases ``folders`` names: K renders each, mean and variance.
 
     ``folders`` maps each case to the folder its :data:`REFERENCE_FILES` are written into (the
-    CLI's staged reference folders, :meth:`vcsim.outputs.Outputs.references`, claimed before the
+    CLI's staged reference folders, :meth:`vcsim.util.outputs.Outputs.references`, claimed before the
     first render and put in place after the last); a case's committed ``pattern.exr`` under
     ``refs`` is kept, a new case gets :func:`case_pattern`.
     """
-    from vcsim.outputs import marked
-    from vcsim.progress import progress_bar
+    from vcsim.util.outputs import marked
+    from vcsim.util.progress import progress_bar
     written = []
     for name, folder in folders.items():
         case_names([name])
@@ -182,7 +182,7 @@ def run_regression(refs: Path = DEFAULT_REFS, out: Path | None = None, seed: int
         The committed references (``validation/refs``).
     out : Path, optional
         A folder to write the diagnostics into (the CLI's staged one,
-        :meth:`vcsim.outputs.Outputs.into_folder`: nothing already there is deleted).
+        :meth:`vcsim.util.outputs.Outputs.into_folder`: nothing already there is deleted).
     seed : int
         Seed of the test renders (the references use 10000 ...).
     names : list of str, optional
@@ -231,7 +231,7 @@ def prove(name: str, refs: Path = DEFAULT_REFS, seeds: int = 20, variant: str | 
     Calm: renders at seeds 1 ... ``seeds`` must all pass. Power: a one-cell mask shift and a
     +-1% exposure change (of the seed-0 render) must fail.
     """
-    from vcsim.progress import progress_bar
+    from vcsim.util.progress import progress_bar
     ref = load_reference(refs, name)
 
     def check(pattern, seed, scale=1.0):

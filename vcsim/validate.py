@@ -28,7 +28,7 @@ diffraction costs the image in dB, and whether the difference exceeds the render
 does, the render's agreement says nothing about the real, diffracting hardware.
 
 Agreement within the noise is decided per cell, by the test ``vcsim regress`` uses
-(:func:`vcsim.metrics.cell_z_test`): z = (rendered - predicted) / sqrt(variance), with the
+(:func:`vcsim.images.metrics.cell_z_test`): z = (rendered - predicted) / sqrt(variance), with the
 variance estimated from the render's P independent passes (so z is Student-t with P - 1 degrees
 of freedom), Sidak-corrected over the interior cells. ``convergence`` replays the passes
 (accumulating 1, 2, 4, ... of them) to show agreement and noise floor against the samples.
@@ -45,19 +45,20 @@ from pathlib import Path
 
 import numpy as np
 
-from vcsim import __version__, metrics
+from vcsim import __version__
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.imageio import write_exr, write_png
+from vcsim.images import metrics
+from vcsim.images.io import write_exr, write_png
+from vcsim.images.patterns import colour_target, uncorrected_pattern
 from vcsim.optics import geometry_report
-from vcsim.outputs import json_text
-from vcsim.projection import judged_cells
-from vcsim.regime import regime_flags
+from vcsim.optics.regime import regime_flags
+from vcsim.projection import judged_cells, projection_for
 from vcsim.render import DEFAULT_SAMPLES, check_render, render_perceived
 from vcsim.render.scene import exposure
-from vcsim.report import with_diffraction
-from vcsim.solvers import solve, uncorrected_pattern
-from vcsim.solvers.chromatic import colour_target, projection_for
+from vcsim.solvers import solve
+from vcsim.solvers.methods import with_diffraction
+from vcsim.util.outputs import json_text
 
 CASES = ("conventional", "uncorrected", "prefiltered")
 CONVENTIONAL_GAP_MM = 1e-3   # 1 um, the smallest gap a config holds: it shifts a landing point by < 0.2 um
@@ -108,7 +109,7 @@ def diffraction_gap(wave: np.ndarray, predicted: np.ndarray, reference: np.ndarr
     one case: the wave prediction's metrics against the reference, ``gap_db`` = geometric PSNR
     - wave PSNR (what diffraction costs the image), ``wave_vs_geometric_psnr_db`` (how different
     the two predictions are), and that difference put to the render's own Z-test
-    (:func:`vcsim.metrics.cell_z_test`, the variance and ``dof`` of the render): ``z_rms``,
+    (:func:`vcsim.images.metrics.cell_z_test`, the variance and ``dof`` of the render): ``z_rms``,
     ``resolved_fraction`` (cells beyond the Sidak threshold) and ``global_z`` -- a photograph
     that diffracted would differ from this geometric render by that much. ``meaningful``: the
     test passes, so the render's agreement also vouches for the real (diffracting) hardware.
@@ -127,7 +128,7 @@ def diffraction_gap(wave: np.ndarray, predicted: np.ndarray, reference: np.ndarr
 
 
 def _contrasts(image: np.ndarray, mask: np.ndarray) -> dict:
-    """RMS contrast and the RMS contrast per octave band (:func:`vcsim.metrics.band_contrast`)."""
+    """RMS contrast and the RMS contrast per octave band (:func:`vcsim.images.metrics.band_contrast`)."""
     return {"rms_contrast": metrics.rms_contrast(image, mask),
             "band_contrast": metrics.band_contrast(image, mask).tolist()}
 
@@ -207,7 +208,7 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
     dict
         ``{"images", "metrics", "judged"}`` (``judged``: the interior cells); ``metrics`` per case:
         rendered / predicted reports, agreement and noise floor, the per-cell Z-test
-        (:func:`vcsim.metrics.cell_z_test`), histogram, convergence, centre/edge agreement.
+        (:func:`vcsim.images.metrics.cell_z_test`), histogram, convergence, centre/edge agreement.
 
     References
     ----------
@@ -295,7 +296,7 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
 
 def write_validation(folder: Path, cfg: DisplayConfig, run: dict) -> dict:
     """Write EXR + PNG of every image, the report's charts, ``metrics.json`` and ``report.html``
-    into ``folder`` (the CLI's staged output folder, :meth:`vcsim.outputs.Outputs.folder`, which
+    into ``folder`` (the CLI's staged output folder, :meth:`vcsim.util.outputs.Outputs.folder`, which
     puts all of it in place at once, or none). Returns the metrics as written.
 
     PNGs: target, pattern, rendered and predicted perceived images (sRGB-encoded) and the

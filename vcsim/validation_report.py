@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vcsim import metrics
 from vcsim.config import DisplayConfig
-from vcsim.metrics import CENTRE_FRACTION, EDGE_FRACTION
+from vcsim.images import metrics
+from vcsim.images.metrics import CENTRE_FRACTION, EDGE_FRACTION
 
 CASE_TITLES = {"conventional": "conventional display (the target, no mask)",
                "uncorrected": "light-field display, uncorrected (the target shown as is)",
@@ -40,7 +40,7 @@ def _plt():
 
 
 def _srgb(image):
-    from vcsim.imageio import linear_to_srgb
+    from vcsim.images.io import linear_to_srgb
     return linear_to_srgb(image)
 
 

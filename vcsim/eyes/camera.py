@@ -12,8 +12,8 @@ import math
 
 from vcsim.errors import VcsimError
 from vcsim.eyes.base import check_positive
+from vcsim.eyes.materials import get_material
 from vcsim.eyes.schematic import SchematicEye
-from vcsim.eyes.surfaces import get_material
 
 __all__ = ["camera_singlet"]
 

@@ -44,72 +44,19 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from scipy.optimize import brentq
 
 from vcsim.errors import VcsimError
-from vcsim.eyes.chromatic import check_wavelength_nm
+from vcsim.eyes.chromatic_aberration import check_wavelength_nm
+from vcsim.eyes.materials import navarro_medium as medium
 from vcsim.eyes.schematic import SchematicEye
-from vcsim.eyes.surfaces import Material, OpticalSystem, Surface, register_material
+from vcsim.eyes.surfaces import OpticalSystem, Surface
 
-__all__ = ["HERZBERGER", "NAVARRO_MEDIA", "VITREOUS_MM", "navarro_eye", "navarro_index", "navarro_surfaces"]
+__all__ = ["VITREOUS_MM", "navarro_eye", "navarro_surfaces"]
 
-#: Media indices at 365, 486.1, 656.3 and 1014 nm (Navarro 1985 Table 3).
-NAVARRO_MEDIA = {
-    "cornea": (1.3975, 1.3807, 1.37405, 1.3668),
-    "aqueous": (1.3593, 1.3422, 1.3354, 1.3278),
-    "lens": (1.4492, 1.42625, 1.4175, 1.4097),
-    "vitreous": (1.3565, 1.3407, 1.3341, 1.3273),
-}
-#: Herzberger-type coefficients (A0, A1, P, R) of a1..a4 (Navarro 1985; Atchison & Smith 2005).
-HERZBERGER = np.array([
-    [0.66147196, -0.40352796, -0.28046790, 0.03385979],
-    [-4.20146383, 2.73508956, 1.50543784, -0.11593235],
-    [6.29834237, -4.69409935, -1.57508650, 0.10293038],
-    [-1.75835059, 2.36253794, 0.35011657, -0.02085782],
-])
-LAMBDA0_UM = 0.1673
 VITREOUS_MM = 16.3203  # Escudero-Sanz & Navarro (1999): emmetropic at 543 nm
 VITREOUS_1985_MM = 16.40398  # Navarro et al. (1985) unaccommodated, 589.3 nm indices of its Table 1
 MAX_ACCOMMODATION_D = 10.0
-
-
-def navarro_index(medium: str, wavelength_nm: float, accommodation_d: float = 0.0) -> float:
-    """Refractive index of a Navarro medium at a wavelength (and accommodation, for the lens).
-
-    Parameters
-    ----------
-    medium : {"cornea", "aqueous", "lens", "vitreous"}
-    wavelength_nm : float
-    accommodation_d : float, optional
-        Adds ``9e-5 (10 A + A^2)`` to the lens (Navarro 1985 Table 4).
-
-    Returns
-    -------
-    float
-
-    References
-    ----------
-    Navarro, Santamaria & Bescos, JOSA A 2, 1273 (1985), Eq. 15 and Tables 3-4.
-    """
-    if medium not in NAVARRO_MEDIA:
-        raise VcsimError(f"unknown Navarro medium {medium!r}")
-    lam = check_wavelength_nm(wavelength_nm) * 1e-3
-    el = 1.0 / (lam * lam - LAMBDA0_UM ** 2)
-    a = HERZBERGER @ np.array([1.0, lam * lam, el, el * el])
-    n = float(np.dot(a, NAVARRO_MEDIA[medium]))
-    if medium == "lens":
-        n += 9e-5 * (10.0 * accommodation_d + accommodation_d ** 2)
-    return n
-
-
-def _medium(name: str, accommodation_d: float = 0.0) -> Material:
-    label = f"navarro-{name}" if accommodation_d == 0 else f"navarro-{name}(A={accommodation_d:.6g})"
-    return Material(label, lambda nm, name=name, a=accommodation_d: navarro_index(name, nm, a))
-
-
-for _m in NAVARRO_MEDIA:
-    register_material(_medium(_m))
 
 
 def _check_accommodation(a: float, max_d: float) -> float:
@@ -147,11 +94,11 @@ def navarro_surfaces(accommodation_d: float = 0.0, *, vitreous_mm: float = VITRE
         raise VcsimError(f"vitreous_mm must be positive, not {vitreous_mm!r}")
     ln = math.log(a + 1.0)
     return [
-        Surface(7.72, -0.26, 0.55, _medium("cornea"), name="cornea front"),
-        Surface(6.50, 0.0, 3.05 - 0.05 * ln, _medium("aqueous"), name="cornea back"),
-        Surface(math.inf, 0.0, 0.0, _medium("aqueous"), is_stop=True, name="iris"),
-        Surface(10.2 - 1.75 * ln, -3.1316 - 0.34 * ln, 4.0 + 0.1 * ln, _medium("lens", a), name="lens front"),
-        Surface(-6.0 + 0.2294 * ln, -1.0 - 0.125 * ln, float(vitreous_mm), _medium("vitreous"), name="lens back"),
+        Surface(7.72, -0.26, 0.55, medium("cornea"), name="cornea front"),
+        Surface(6.50, 0.0, 3.05 - 0.05 * ln, medium("aqueous"), name="cornea back"),
+        Surface(math.inf, 0.0, 0.0, medium("aqueous"), is_stop=True, name="iris"),
+        Surface(10.2 - 1.75 * ln, -3.1316 - 0.34 * ln, 4.0 + 0.1 * ln, medium("lens", a), name="lens front"),
+        Surface(-6.0 + 0.2294 * ln, -1.0 - 0.125 * ln, float(vitreous_mm), medium("vitreous"), name="lens back"),
         Surface(-12.0, 0.0, 0.0, None, name="retina"),
     ]
 

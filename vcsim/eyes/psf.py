@@ -29,7 +29,7 @@ import numpy as np
 from vcsim.errors import VcsimError
 from vcsim.eyes import zernike as zk
 from vcsim.eyes.base import Eye, check_positive
-from vcsim.eyes.chromatic import check_wavelength_nm
+from vcsim.eyes.chromatic_aberration import check_wavelength_nm
 
 __all__ = ["PSF", "airy_first_zero_rad", "encircled_energy", "eye_fourier_psf", "fourier_psf",
            "geometric_psf", "strehl_marechal"]

@@ -38,8 +38,9 @@ from scipy.interpolate import CubicSpline
 from vcsim.errors import VcsimError
 from vcsim.eyes import zernike as zk
 from vcsim.eyes.base import Eye, as_points, check_positive
-from vcsim.eyes.chromatic import check_wavelength_nm
-from vcsim.eyes.surfaces import FAILURES, OpticalSystem, Surface, TraceResult, get_material
+from vcsim.eyes.chromatic_aberration import check_wavelength_nm
+from vcsim.eyes.materials import get_material
+from vcsim.eyes.surfaces import FAILURES, OpticalSystem, Surface, TraceResult
 
 __all__ = ["SchematicEye", "surfaces_from_table"]
 

@@ -18,17 +18,18 @@ symmetric surfaces. Paraxial quantities use the ``(y, n u)`` transfer matrices o
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
 import numpy as np
 
 from vcsim.errors import VcsimError
+from vcsim.eyes.materials import AIR, Material
 
 __all__ = [
-    "AIR", "F2", "N_BK7", "FAILURES", "Material", "OpticalSystem", "Paraxial", "Surface", "TraceResult",
-    "conic_normal", "conic_sag", "drjit_namespace", "get_material", "intersect_conic", "refract", "register_material",
+    "FAILURES", "OpticalSystem", "Paraxial", "Surface", "TraceResult", "conic_normal", "conic_sag", "drjit_namespace",
+    "intersect_conic", "refract",
 ]
 
 FAILURES = {0: "ok", 1: "misses the surface", 2: "is totally internally reflected",
@@ -46,145 +47,6 @@ def drjit_namespace() -> SimpleNamespace:
     import drjit as dr
 
     return SimpleNamespace(sqrt=dr.sqrt, where=dr.select)
-
-
-# -- materials -------------------------------------------------------------------------------------
-class Material:
-    """A homogeneous medium: refractive index as a function of wavelength (nm).
-
-    Parameters
-    ----------
-    name : str
-        Identifier (also the lookup key of :func:`get_material` once registered).
-    index_fn : callable
-        ``index_fn(wavelength_nm) -> float``.
-    """
-
-    __slots__ = ("name", "_fn")
-
-    def __init__(self, name: str, index_fn: Callable[[float], float]):
-        self.name = str(name)
-        self._fn = index_fn
-
-    def index(self, wavelength_nm: float) -> float:
-        """Refractive index.
-
-        Parameters
-        ----------
-        wavelength_nm : float
-
-        Returns
-        -------
-        float
-        """
-        return float(self._fn(float(wavelength_nm)))
-
-    @classmethod
-    def constant(cls, n: float, name: str | None = None) -> Material:
-        """A non-dispersive medium.
-
-        Parameters
-        ----------
-        n : float
-            Index (>= 1).
-        name : str, optional
-
-        Returns
-        -------
-        Material
-        """
-        n = float(n)
-        if not (math.isfinite(n) and n >= 1.0):
-            raise VcsimError(f"refractive index must be a finite number >= 1, not {n!r}")
-        return cls(name or f"n={n:g}", lambda _nm, n=n: n)
-
-    @classmethod
-    def sellmeier(cls, name: str, b: Sequence[float], c_um2: Sequence[float]) -> Material:
-        """Sellmeier glass ``n^2 = 1 + sum B_i L^2 / (L^2 - C_i)``.
-
-        Parameters
-        ----------
-        name : str
-        b : sequence of float
-            B coefficients.
-        c_um2 : sequence of float
-            C coefficients in um^2 (L in um).
-
-        Returns
-        -------
-        Material
-
-        References
-        ----------
-        Schott optical glass data sheets (Sellmeier dispersion formula).
-        """
-        bb, cc = tuple(map(float, b)), tuple(map(float, c_um2))
-
-        def fn(nm: float) -> float:
-            l2 = (nm * 1e-3) ** 2
-            return math.sqrt(1.0 + sum(bi * l2 / (l2 - ci) for bi, ci in zip(bb, cc)))
-
-        return cls(name, fn)
-
-    def __repr__(self) -> str:
-        return f"Material({self.name!r})"
-
-
-AIR = Material("air", lambda _nm: 1.0)
-#: Schott N-BK7 and F2 Sellmeier coefficients (Schott optical glass data sheets).
-N_BK7 = Material.sellmeier("N-BK7", (1.03961212, 0.231792344, 1.01046945),
-                           (0.00600069867, 0.0200179144, 103.560653))
-F2 = Material.sellmeier("F2", (1.34533359, 0.209073176, 0.937357162),
-                        (0.00997743871, 0.0470450767, 111.886764))
-_REGISTRY: dict[str, Material] = {"air": AIR, "vacuum": AIR, "n-bk7": N_BK7, "bk7": N_BK7, "f2": F2}
-
-
-def register_material(material: Material) -> Material:
-    """Make ``material`` available by (case-insensitive) name to :func:`get_material`.
-
-    Parameters
-    ----------
-    material : Material
-
-    Returns
-    -------
-    Material
-        The same object.
-    """
-    _REGISTRY[material.name.lower()] = material
-    return material
-
-
-def get_material(spec) -> Material:
-    """A :class:`Material` from a Material, a number (constant index) or a registered name.
-
-    Parameters
-    ----------
-    spec : Material, float or str
-        Names: ``air``, ``N-BK7``, ``F2``, ``navarro-cornea``, ``navarro-aqueous``, ``navarro-lens``,
-        ``navarro-vitreous`` (the Navarro media with their dispersion, unaccommodated lens).
-
-    Returns
-    -------
-    Material
-
-    Raises
-    ------
-    VcsimError
-        For an unknown name (one line).
-    """
-    if isinstance(spec, Material):
-        return spec
-    if isinstance(spec, (int, float)) and not isinstance(spec, bool):
-        return Material.constant(spec)
-    if isinstance(spec, str):
-        key = spec.strip().lower()
-        if key.startswith("navarro") and key not in _REGISTRY:
-            import vcsim.eyes.navarro  # noqa: F401  (registers the Navarro media)
-        if key in _REGISTRY:
-            return _REGISTRY[key]
-        raise VcsimError(f"unknown material {spec!r} (known: {', '.join(sorted(_REGISTRY))})")
-    raise VcsimError(f"a material must be a name or a refractive index, not {spec!r}")
 
 
 # -- surfaces --------------------------------------------------------------------------------------

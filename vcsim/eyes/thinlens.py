@@ -19,7 +19,7 @@ import numpy as np
 
 from vcsim.errors import VcsimError
 from vcsim.eyes.base import Eye, check_positive
-from vcsim.eyes.chromatic import check_wavelength_nm, chromatic_difference_d
+from vcsim.eyes.chromatic_aberration import check_wavelength_nm, chromatic_difference_d
 
 __all__ = ["ThinLensEye"]
 
@@ -44,7 +44,7 @@ class ThinLensEye(Eye):
         Wavelength at which focus / prescription hold (default 555 nm).
     wavelength_nm : float, optional
         Wavelength this instance describes (default ``reference_nm``); the focus follows the
-        chromatic-eye law (:mod:`vcsim.eyes.chromatic`).
+        chromatic-eye law (:mod:`vcsim.eyes.chromatic_aberration`).
 
     Notes
     -----

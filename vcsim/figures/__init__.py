@@ -2,10 +2,10 @@
 
 Every module defines ``NAME``, ``DEFAULT_CONFIG`` and ``make(out, *, config, overrides, scheduler,
 quick) -> dict``: it computes the figure's data (independent solves go through
-:func:`vcsim.sweep.map_tasks`), writes ``out/NAME.png`` and ``out/NAME.csv`` (header row first)
+:func:`vcsim.util.sweep.map_tasks`), writes ``out/NAME.png`` and ``out/NAME.csv`` (header row first)
 with :func:`vcsim.figures.common.write_figure`, and returns a JSON-able summary (seed numbers
 beside ours, regime flags), which :func:`make_figure` writes to ``out/NAME.json``. It also says
-what options mean for it: ``SWEEPS`` (its tasks go through :mod:`vcsim.sweep`, so ``--scheduler``
+what options mean for it: ``SWEEPS`` (its tasks go through :mod:`vcsim.util.sweep`, so ``--scheduler``
 applies), ``SETS`` and ``QUICK_SETS`` (the config keys it sets itself, always and with ``quick``:
 a user's ``--set`` of one would be silently replaced, so :func:`check_figure_options` refuses it).
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 
 from vcsim.config import load_config, parse_override
 from vcsim.errors import VcsimError
-from vcsim.outputs import json_text
+from vcsim.util.outputs import json_text
 
 FIGURES = {
     "conditioning": "vcsim.figures.conditioning",
@@ -79,7 +79,7 @@ def make_figure(name: str, out: Path, *, config: str | None = None, overrides=()
     name : str
         One of :data:`FIGURES`.
     out : Path
-        A folder that exists (the CLI stages it: :func:`vcsim.outputs.staged_files`).
+        A folder that exists (the CLI stages it: :func:`vcsim.util.outputs.staged_files`).
     config, overrides : the configuration (default: the figure's preset).
     scheduler : Dask scheduler address, ``"inline"``, or None (a local cluster).
     quick : fewer, smaller solves.

@@ -19,10 +19,11 @@ import numpy as np
 from vcsim.config import load_config
 from vcsim.figures.common import plt, write_figure
 from vcsim.figures.stacking import BIAS, TARGET, judge_task, solve_task
-from vcsim.regime import regime_flags
-from vcsim.solvers import distance_configs, scaled_target
-from vcsim.sweep import Sweep
-from vcsim.targets import make_target
+from vcsim.images.patterns import scaled_target
+from vcsim.images.targets import make_target
+from vcsim.optics.regime import regime_flags
+from vcsim.projection import distance_configs
+from vcsim.util.sweep import Sweep
 
 NAME = "astigmatism-range"
 SWEEPS = True
@@ -45,7 +46,7 @@ def astigmatic(cfg):
 
 def _rendered(eyes, patterns, goal) -> dict:
     """PSNR of Mitsuba renders at each viewing distance: the pattern solved there, and the stacked one."""
-    from vcsim import metrics
+    from vcsim.images import metrics
     from vcsim.projection import judged_cells
     from vcsim.render import render_perceived
     out = {"diagonal": [], "stacked": []}

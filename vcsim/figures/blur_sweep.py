@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from vcsim import metrics
 from vcsim.config import load_config
 from vcsim.figures.common import plt, write_figure
+from vcsim.images import metrics
 from vcsim.optics import focus_for_blur
-from vcsim.sweep import map_tasks
+from vcsim.util.sweep import map_tasks
 
 NAME = "blur-sweep"
 SWEEPS = True
@@ -52,12 +52,12 @@ def compare_methods(task: dict) -> dict:
     ``task``: ``cfg`` (DisplayConfig), ``target`` (name), ``images`` (return perceived images).
     Returns contrasts, FLIP scores and PSNRs per method, flags, and optionally the images.
     """
+    from vcsim.images.targets import make_target
     from vcsim.projection import LightFieldProjection, judged_cells
     from vcsim.solvers import solve
     from vcsim.solvers.multilayer import PARTITIONS, layer_stack, prefilter_layers, search_separation
     from vcsim.solvers.predistortion import solve_predistortion
     from vcsim.solvers.singlelayer import blur_diameter_px, perceived, prefilter
-    from vcsim.targets import make_target
 
     cfg = task["cfg"]
     target = make_target(task["target"], cfg.lightfield_width, cfg.lightfield_height)

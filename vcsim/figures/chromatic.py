@@ -4,7 +4,7 @@ The eye's longitudinal chromatic aberration focuses the panel's red, green and b
 different distances (:func:`vcsim.config.channel_configs`: about 1 D from 610 to 465 nm). The
 *blind* solve prefilters every channel for the eye at its reference wavelength (the seed's
 monochromatic model); the *aware* solve prefilters channel c for eye c
-(:class:`vcsim.solvers.chromatic.ChannelProjection`). Both patterns, and the uncorrected one, are
+(:class:`vcsim.projection.ChannelProjection`). Both patterns, and the uncorrected one, are
 judged against the colour target through the chromatic eye: analytically (the per-channel
 operators) and in a photograph rendered per channel with Mitsuba (hole sampling). Per channel:
 PSNR over the judged cells; for the image: PSNR and the perceptual score 1 - mean FLIP.
@@ -14,15 +14,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from vcsim import metrics
 from vcsim.config import channel_configs, load_config
 from vcsim.figures.common import plt, write_figure
-from vcsim.imageio import linear_to_srgb
-from vcsim.projection import LightFieldProjection, judged_cells
+from vcsim.images import metrics
+from vcsim.images.io import linear_to_srgb
+from vcsim.images.patterns import uncorrected_pattern
+from vcsim.images.targets import make_target
+from vcsim.projection import ChannelProjection, LightFieldProjection, judged_cells
 from vcsim.render import render_perceived
-from vcsim.solvers import solve, uncorrected_pattern
-from vcsim.solvers.chromatic import ChannelProjection
-from vcsim.targets import make_target
+from vcsim.solvers import solve
 
 NAME = "chromatic"
 SWEEPS = False

@@ -20,9 +20,9 @@ import scipy.linalg
 from vcsim.config import DisplayConfig, load_config
 from vcsim.figures.common import plt, write_figure
 from vcsim.optics import focus_for_blur, view_spacing_mm, views_in_pupil
+from vcsim.optics.regime import VIEWS_ILL, VIEWS_MARGINAL, regime_flags
 from vcsim.projection import LightFieldProjection
-from vcsim.regime import VIEWS_ILL, VIEWS_MARGINAL, regime_flags
-from vcsim.sweep import map_tasks
+from vcsim.util.sweep import map_tasks
 
 NAME = "conditioning"
 SWEEPS = True

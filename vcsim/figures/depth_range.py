@@ -17,8 +17,8 @@ from vcsim.config import load_config
 from vcsim.figures.common import plt, write_figure
 from vcsim.figures.stacking import BIAS, TARGET, compare, span_above
 from vcsim.optics import views_in_pupil
-from vcsim.regime import regime_flags
-from vcsim.solvers import distance_configs
+from vcsim.optics.regime import regime_flags
+from vcsim.projection import distance_configs
 
 NAME = "depth-range"
 SWEEPS = True

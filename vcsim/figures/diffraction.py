@@ -7,9 +7,9 @@ of fixed physical size; the seed's eye), two sweeps:
 * pinhole size, 25-150 um at the iPod's 326 PPI;
 * panel density, 200-600 PPI, the holes scaled with the pixel (75 um at 326 PPI), the gap kept;
 
-and at each point (:func:`vcsim.report.diffraction_comparison`, 555 nm): the PSNR of a geometric
+and at each point (:func:`vcsim.solvers.methods.diffraction_comparison`, 555 nm): the PSNR of a geometric
 prefilter as its own model predicts it, of the same pattern seen through the diffracting holes
-(the wave model, :mod:`vcsim.diffraction`), and of a wave-aware prefilter; and the mask's light
+(the wave model, :mod:`vcsim.optics.wave`), and of a wave-aware prefilter; and the mask's light
 throughput (its open fraction). Smaller holes diffract more (lambda / s), larger ones blur the
 views geometrically (a hole as wide as a pixel mixes neighbouring views), and the light grows as
 s^2: the summary names the hole with the best wave-aware PSNR and the largest within 0.5 dB of it.
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from vcsim.config import load_config
 from vcsim.figures.common import plt, write_figure
-from vcsim.sweep import map_tasks
+from vcsim.util.sweep import map_tasks
 
 NAME = "diffraction"
 SWEEPS = True
@@ -57,9 +57,9 @@ def sweep_configs(base, quick: bool) -> list:
 
 
 def compare(cfg) -> dict:
-    """One sweep point (module level, for Dask): :func:`vcsim.report.diffraction_comparison`."""
-    from vcsim.report import diffraction_comparison, with_diffraction
-    from vcsim.targets import make_target
+    """One sweep point (module level, for Dask): :func:`vcsim.solvers.methods.diffraction_comparison`."""
+    from vcsim.images.targets import make_target
+    from vcsim.solvers.methods import diffraction_comparison, with_diffraction
     target = make_target(TARGET, cfg.lightfield_width, cfg.lightfield_height)
     return diffraction_comparison(with_diffraction(cfg, "wave"), target)
 

@@ -7,7 +7,7 @@ al. 2012); light-field prefiltering (Eq. 7.4). Rows: ``camera``, ``astronaut``, 
 ``checker`` and the hard high-frequency ``gratings`` (2-6 cell bars). The table (CSV) gives, per
 target and method, the Michelson contrast, the perceptual score 1 - mean FLIP (NVIDIA FLIP in
 place of HDR-VDP2; higher is better) and the PSNR against the target, all over the light-field
-display's interior cells. Each target is one sweep task (:func:`vcsim.sweep.map_tasks`).
+display's interior cells. Each target is one sweep task (:func:`vcsim.util.sweep.map_tasks`).
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import numpy as np
 
 from vcsim.figures.blur_sweep import THICKNESS_MM, THRESHOLD, compare_methods, ratio_summary, sized_config
 from vcsim.figures.common import plt, write_figure
-from vcsim.imageio import linear_to_srgb
-from vcsim.sweep import map_tasks
+from vcsim.images.io import linear_to_srgb
+from vcsim.util.sweep import map_tasks
 
 NAME = "methods"
 SWEEPS = True

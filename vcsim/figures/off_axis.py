@@ -19,8 +19,8 @@ from vcsim.config import load_config
 from vcsim.figures.common import plt, write_figure
 from vcsim.figures.stacking import BIAS, TARGET, compare
 from vcsim.optics import view_spacing_mm, viewing_zone_mm
-from vcsim.regime import misalignment_flags, regime_flags
-from vcsim.solvers import offset_configs
+from vcsim.optics.regime import misalignment_flags, regime_flags
+from vcsim.projection import offset_configs
 
 NAME = "off-axis"
 SWEEPS = True

@@ -12,13 +12,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vcsim import metrics
 from vcsim.config import DisplayConfig
+from vcsim.images import metrics
+from vcsim.images.patterns import scaled_target
+from vcsim.images.targets import make_target
+from vcsim.optics.regime import regime_flags
 from vcsim.projection import LightFieldProjection, judged_cells
-from vcsim.regime import regime_flags
-from vcsim.solvers import scaled_target, solve_stacked
-from vcsim.sweep import Sweep
-from vcsim.targets import make_target
+from vcsim.solvers import solve_stacked
+from vcsim.util.sweep import Sweep
 
 TARGET = "camera"
 BIAS = 0.2

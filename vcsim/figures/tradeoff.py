@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from vcsim import metrics
 from vcsim.config import DisplayConfig, from_dict, load_config
 from vcsim.figures.common import plt, write_figure
+from vcsim.images import metrics
+from vcsim.images.targets import make_target
 from vcsim.optics import views_in_pupil
+from vcsim.optics.regime import regime_flags
 from vcsim.projection import LightFieldProjection, judged_cells
-from vcsim.regime import regime_flags
 from vcsim.solvers import solve
-from vcsim.sweep import map_tasks
-from vcsim.targets import make_target
+from vcsim.util.sweep import map_tasks
 
 NAME = "tradeoff"
 SWEEPS = True

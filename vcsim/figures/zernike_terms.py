@@ -16,17 +16,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from vcsim import metrics
-from vcsim.config import eye_model, load_config
-from vcsim.eyes import geometric_psf
+from vcsim.config import load_config
+from vcsim.eyes import eye_model, geometric_psf
 from vcsim.eyes.psf import blur_radius_mm
 from vcsim.figures.common import plt, write_figure
-from vcsim.imageio import linear_to_srgb
+from vcsim.images import metrics
+from vcsim.images.io import linear_to_srgb
+from vcsim.images.targets import make_target
 from vcsim.projection import LightFieldProjection, judged_cells
 from vcsim.render import render_perceived
 from vcsim.solvers import solve
 from vcsim.solvers.singlelayer import prefilter
-from vcsim.targets import make_target
 
 NAME = "zernike-terms"
 SWEEPS = False

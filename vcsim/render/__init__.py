@@ -142,8 +142,8 @@ def _render_channels(cfg, pattern, *, seed: int, **options):
     import numpy as np
 
     from vcsim.config import channel_configs
+    from vcsim.images.patterns import as_rgb
     from vcsim.render.photo import Photograph
-    from vcsim.solvers.chromatic import as_rgb
     rgb = as_rgb(pattern)
     photos = [render_perceived(channel, np.ascontiguousarray(rgb[..., c]), seed=seed * 3 + c, **options)
               for c, channel in enumerate(channel_configs(cfg))]

@@ -33,13 +33,14 @@ import time
 
 import numpy as np
 
-from vcsim import memory
-from vcsim.config import DisplayConfig, eye_model
+from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.progress import progress_bar
+from vcsim.eyes import eye_model
 from vcsim.render import use_variant
 from vcsim.render.photo import RAY_BYTES, Photograph, check_pattern, pass_statistics
 from vcsim.render.scene import exposure, loaded_scene, require_film_memory
+from vcsim.util import memory
+from vcsim.util.progress import progress_bar
 
 MAX_RAYS_PER_LAUNCH = 1 << 23
 
@@ -69,7 +70,7 @@ def _trace_holes(mi, scene, cfg: DisplayConfig, rows: np.ndarray, per_hole: int,
                  hole_mm: float, sub: int = 1, model=None) -> np.ndarray:
     """Radiance summed per cell (h, w, 3) for ``per_hole`` rays through each hole in ``rows``;
     with ``sub`` > 1 per sub-cell (h sub, w sub, 3), ``sub`` x ``sub`` squares per cell. ``model``:
-    the eye (:func:`vcsim.config.eye_model` of ``cfg.eye`` by default) that says where each ray is
+    the eye (:func:`vcsim.eyes.eye_model` of ``cfg.eye`` by default) that says where each ray is
     perceived."""
     import drjit as dr
     w, h, kp, eye = cfg.lightfield_width, cfg.lightfield_height, cfg.pinhole_pitch_mm, cfg.eye

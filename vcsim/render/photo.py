@@ -18,13 +18,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vcsim import memory
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.imageio import check_radiance
-from vcsim.progress import progress_bar
+from vcsim.images.io import check_radiance
 from vcsim.render import use_variant
 from vcsim.render.scene import Film, exposure, film_for, loaded_scene
+from vcsim.util import memory
+from vcsim.util.progress import progress_bar
 
 
 @dataclass

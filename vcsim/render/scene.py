@@ -34,7 +34,7 @@ integrator       ``path``. Air gap: ``max_depth`` 1 (the only light is the panel
 ================ ==================================================================================
 
 Approximations: geometric optics (no diffraction at the 75 um holes); the eye as its model
-(:func:`vcsim.config.eye_model`) states it, rendered at one wavelength (``eye.wavelength_nm``).
+(:func:`vcsim.eyes.eye_model`) states it, rendered at one wavelength (``eye.wavelength_nm``).
 RGB stripes together with a fill factor below 1 are not modelled (refused with a message). The
 scene file takes ``$pattern`` (the panel texture, :func:`panel_texture`, path relative to the XML
 file) and ``$spp`` as parameters: ``mitsuba -D pattern=my.exr -D spp=64 scene.xml``.
@@ -57,11 +57,11 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from vcsim import memory
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
 from vcsim.optics import pinhole_area_mm2
-from vcsim.outputs import KINDS
+from vcsim.util import memory
+from vcsim.util.outputs import KINDS
 
 AIR_FILM_MM = 0.01
 BLACK_MATRIX_MM = 0.005      # the fill-factor black matrix sits this far in front of the panel
@@ -321,7 +321,7 @@ def sensor_xml(cfg: DisplayConfig, film: Film) -> str:
     """The eye's ``<sensor>`` block (with its comment): Mitsuba's ``thinlens`` for the thin-lens eye,
     vcsim's ``zernike_eye`` / ``schematic_eye`` plugins (:mod:`vcsim.render.sensors`) for the others.
     All share ``film``'s geometry: square film pixels of ``film.pitch_mm`` on the display plane."""
-    from vcsim.config import eye_model
+    from vcsim.eyes import eye_model
     eye = cfg.eye
     far = _num(10 * eye.distance_mm + 10 * cfg.spacer.gap_mm)
     where = f'film {film.width}x{film.height}, {film.pitch_mm:.6g} mm per pixel on the display plane'
@@ -427,7 +427,7 @@ def write_scene(path: Path, cfg: DisplayConfig, *, pattern=None, conventional: b
                 film_px_per_cell: int = 3, spp: int = 64, texture_name: str = "pattern.exr") -> list[Path]:
     """Write the scene XML and what it needs beside it: the round-pinhole mask mesh, and the panel
     texture of ``pattern`` (when given) as ``texture_name``. Returns the files written."""
-    from vcsim.imageio import write_exr
+    from vcsim.images.io import write_exr
     path = Path(path)
     files = [file for file, _ in scene_outputs(path, cfg, with_texture=pattern is not None,
                                                conventional=conventional, texture_name=texture_name)]
@@ -444,7 +444,7 @@ def write_scene(path: Path, cfg: DisplayConfig, *, pattern=None, conventional: b
 def scene_outputs(path, cfg: DisplayConfig, *, with_texture: bool = False, conventional: bool = False,
                   texture_name: str = "pattern.exr") -> list[tuple[Path, str]]:
     """The files :func:`write_scene` writes for ``path``, each with its kind
-    (:data:`vcsim.outputs.KINDS`): the XML, the round-pinhole mask mesh (round pinholes only) and
+    (:data:`vcsim.util.outputs.KINDS`): the XML, the round-pinhole mask mesh (round pinholes only) and
     the panel texture (when a pattern is given)."""
     path = Path(path)
     files = [(path, "scene")]
@@ -491,8 +491,8 @@ def default_texture(cfg: DisplayConfig) -> np.ndarray:
     spreads each over its pinhole's k x k pixels, which is exactly the uncorrected pattern, in a
     k^2-times smaller file. With RGB stripes, the full panel texture of the uncorrected pattern.
     """
-    from vcsim.solvers import uncorrected_pattern
-    from vcsim.targets import make_target
+    from vcsim.images.patterns import uncorrected_pattern
+    from vcsim.images.targets import make_target
     target = make_target(DEFAULT_TARGET, cfg.lightfield_width, cfg.lightfield_height)
     if cfg.panel.subpixels == "none":
         return target.astype(np.float32)
@@ -502,7 +502,7 @@ def default_texture(cfg: DisplayConfig) -> np.ndarray:
 def write_checked_in_scenes(folder) -> list[Path]:
     """(Re-)write the checked-in scenes into ``folder``: ``NAME.xml``, whose ``$pattern`` defaults to
     ``NAME.pattern.exr``, and that texture (:func:`default_texture`). Returns the files written."""
-    from vcsim.imageio import write_exr
+    from vcsim.images.io import write_exr
     folder = Path(folder)
     written = []
     for name in CHECKED_IN_SCENES:

@@ -38,7 +38,8 @@ import numpy as np
 import scipy.optimize
 
 from vcsim.errors import VcsimError
-from vcsim.progress import progress_bar
+from vcsim.images.patterns import uncorrected_pattern
+from vcsim.util.progress import progress_bar
 
 
 @dataclass
@@ -52,19 +53,6 @@ class SolveResult:
     iterations: int
     seconds: float
     method: str
-
-
-def scaled_target(target: np.ndarray, bias: float) -> np.ndarray:
-    """(i + b) / (1 + b): the target lifted by the bias b >= 0 (Eq. 7.4)."""
-    if bias < 0 or not np.isfinite(bias):
-        raise VcsimError(f"the bias must be a finite number >= 0 (got {bias})")
-    return (np.asarray(target, dtype=np.float64) + bias) / (1.0 + bias)
-
-
-def uncorrected_pattern(image: np.ndarray, pixels_per_pinhole: int) -> np.ndarray:
-    """The image shown as is: every pinhole's k x k pixels all show its value."""
-    k = pixels_per_pinhole
-    return np.repeat(np.repeat(np.asarray(image), k, axis=0), k, axis=1)
 
 
 def _finish(P, goal, x, iterations, start, method) -> SolveResult:
@@ -183,40 +171,3 @@ def solve_lbfgsb(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: i
 
 
 METHODS = {"fast": solve_fast, "lbfgsb": solve_lbfgsb}
-
-
-def solve(P, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
-          progress: bool = False, **options) -> SolveResult:
-    """Solve Eq. 7.4, min ||(i + b)/(1 + b) - P l||^2 subject to 0 <= l <= 1, by ``method``.
-
-    Parameters
-    ----------
-    P : LightFieldProjection, StackedProjection or ChannelProjection
-        The operator from panel pixels to perceived cells (a chromatic eye's ChannelProjection is
-        solved channel by channel).
-    target : (h, w) or (h, w, 3) array
-        The target i at the light-field resolution, linear radiance in [0, 1].
-    bias : float
-        The bias b >= 0 of Eq. 7.4 (lifts the target to trade contrast for fit).
-    method : ``"fast"`` or ``"lbfgsb"``
-        Accelerated projected gradient (FISTA, diagonally preconditioned) or SciPy's L-BFGS-B
-        (the seed's). Both stop when 10 iterations gained < 0.01 dB.
-    progress : bool
-        Show a progress bar on a terminal for solves over a second.
-
-    Returns
-    -------
-    SolveResult
-        ``pattern`` (panel-shaped, in [0, 1]), ``perceived`` = P l, ``goal`` = (i + b)/(1 + b),
-        ``objective`` (mean squared residual), ``iterations``, ``seconds``, ``method``.
-
-    References
-    ----------
-    Huang, thesis Eq. 7.4; Beck & Teboulle (2009), FISTA.
-    """
-    if method not in METHODS:
-        raise VcsimError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
-    from vcsim.solvers.chromatic import ChannelProjection, solve_channels
-    if isinstance(P, ChannelProjection):           # a chromatic eye: one grey solve per channel
-        return solve_channels(P, target, solve, bias=bias, method=method, progress=progress, **options)
-    return METHODS[method](P, scaled_target(target, bias), progress=progress, **options)

@@ -8,9 +8,9 @@ import numpy as np
 import skimage.data
 import skimage.transform
 
-from vcsim import memory
 from vcsim.errors import VcsimError
-from vcsim.imageio import srgb_to_linear
+from vcsim.images.io import srgb_to_linear
+from vcsim.util import memory
 
 
 def _photo(loader):
@@ -60,7 +60,7 @@ def read_target(spec: str, width: int, height: int, resize: bool = False) -> np.
 
     An image of another size is an error unless ``resize`` (anti-aliased resampling).
     """
-    from vcsim.imageio import check_radiance, read_image
+    from vcsim.images.io import check_radiance, read_image
     if spec in TARGETS and not Path(spec).exists():
         return make_target(spec, width, height)
     if not Path(spec).exists():

@@ -15,7 +15,7 @@ import scipy.sparse as sp
 
 from vcsim.config import DisplayConfig
 from vcsim.optics import blur_factor, pinhole_area_mm2, refracted_offset
-from vcsim.progress import progress_bar
+from vcsim.util.progress import progress_bar
 
 SEED_RAYS_PER_CELL = 7800
 

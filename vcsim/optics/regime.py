@@ -34,7 +34,8 @@ import math
 from collections.abc import Sequence
 
 from vcsim.config import DisplayConfig
-from vcsim.optics import circle_of_confusion_mm, diffraction_report, view_spacing_mm, viewing_zone_mm, views_in_pupil
+from vcsim.optics.datasheet import diffraction_report
+from vcsim.optics.geometric import circle_of_confusion_mm, view_spacing_mm, viewing_zone_mm, views_in_pupil
 
 VIEWS_ILL = 1.1
 VIEWS_MARGINAL = 1.3

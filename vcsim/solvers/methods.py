@@ -1,29 +1,66 @@
-"""Judging solves and writing what people look at: images, side-by-side PNG, metrics JSON.
+"""The one entry point of every solve: Eq. 7.4 on any operator (:func:`solve`), and every method
+``vcsim solve`` offers judged one way (:func:`solve_method`).
 
-:func:`solve_method` is the one entry point for every method ``vcsim solve`` offers: the
-light-field prefilter (Eq. 7.4), the ray-traced predistortion, and the comparison methods for
-conventional and multilayer displays (thesis chs. 4-5), each judged by :func:`evaluate`'s rule on
-the same cells (:func:`vcsim.projection.judged_cells`).
+:func:`solve` solves the light-field prefilter (thesis Eq. 7.4) on a
+:class:`~vcsim.projection.LightFieldProjection`, a :class:`~vcsim.projection.StackedProjection`,
+or a chromatic eye's :class:`~vcsim.projection.ChannelProjection` (channel by channel).
+:func:`solve_method` runs the light-field prefilter, the ray-traced predistortion, and the
+comparison methods for conventional and multilayer displays (thesis chs. 4-5), each judged by
+:func:`evaluate`'s rule on the same cells (:func:`vcsim.projection.judged_cells`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from vcsim import metrics
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.imageio import write_exr, write_png
+from vcsim.images import metrics
+from vcsim.images.patterns import colour_target, scaled_target, uncorrected_pattern
 from vcsim.optics import geometry_report
-from vcsim.outputs import json_text
-from vcsim.projection import LightFieldProjection, judged_cells
-from vcsim.regime import regime_flags
-from vcsim.solvers import METHODS, SolveResult, solve, uncorrected_pattern
-from vcsim.solvers.chromatic import colour_target, projection_for
-from vcsim.targets import make_target
+from vcsim.optics.regime import regime_flags
+from vcsim.projection import ChannelProjection, LightFieldProjection, judged_cells, projection_for
+from vcsim.solvers.channels import solve_channels
+from vcsim.solvers.lightfield import METHODS, SolveResult
+
+
+def solve(P, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
+          progress: bool = False, **options) -> SolveResult:
+    """Solve Eq. 7.4, min ||(i + b)/(1 + b) - P l||^2 subject to 0 <= l <= 1, by ``method``.
+
+    Parameters
+    ----------
+    P : LightFieldProjection, StackedProjection or ChannelProjection
+        The operator from panel pixels to perceived cells (a chromatic eye's ChannelProjection is
+        solved channel by channel).
+    target : (h, w) or (h, w, 3) array
+        The target i at the light-field resolution, linear radiance in [0, 1].
+    bias : float
+        The bias b >= 0 of Eq. 7.4 (lifts the target to trade contrast for fit).
+    method : ``"fast"`` or ``"lbfgsb"``
+        Accelerated projected gradient (FISTA, diagonally preconditioned) or SciPy's L-BFGS-B
+        (the seed's). Both stop when 10 iterations gained < 0.01 dB.
+    progress : bool
+        Show a progress bar on a terminal for solves over a second.
+
+    Returns
+    -------
+    SolveResult
+        ``pattern`` (panel-shaped, in [0, 1]), ``perceived`` = P l, ``goal`` = (i + b)/(1 + b),
+        ``objective`` (mean squared residual), ``iterations``, ``seconds``, ``method``.
+
+    References
+    ----------
+    Huang, thesis Eq. 7.4; Beck & Teboulle (2009), FISTA.
+    """
+    if method not in METHODS:
+        raise VcsimError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+    if isinstance(P, ChannelProjection):           # a chromatic eye: one grey solve per channel
+        return solve_channels(P, target, solve, bias=bias, method=method, progress=progress, **options)
+    return METHODS[method](P, scaled_target(target, bias), progress=progress, **options)
+
 
 SINGLE_LAYER_METHODS = ("inverse", "wiener", "richardson-lucy", "gradient-prior")
 SOLVE_METHODS = (*METHODS, *SINGLE_LAYER_METHODS, "multilayer", "predistortion")
@@ -44,7 +81,7 @@ def evaluate(P: LightFieldProjection, result: SolveResult, target: np.ndarray):
     scaled target it aims at (Eq. 7.4), the uncorrected one against the target; both over
     :func:`vcsim.projection.judged_cells`. ``objective`` is the mean squared residual over all
     cells. ``flags`` names the ill-posed regimes the display and eye are in
-    (:func:`vcsim.regime.regime_flags`).
+    (:func:`vcsim.optics.regime.regime_flags`).
     """
     mask = judged_cells(P)
     shown = P.apply(uncorrected_pattern(target, P.cfg.mask.pixels_per_pinhole)).astype(np.float64)
@@ -204,49 +241,3 @@ def _solve_layered(cfg: DisplayConfig, target: np.ndarray, method: str, *, layer
               "flags": list(result.flags),
               "uncorrected": _judged(shown, target, mask, iterations=0, seconds=0.0), **extra}
     return MethodOutcome(method, display, pattern, seen, report, images)
-
-
-def side_by_side(path: Path, panels: list[tuple[str, np.ndarray]]) -> None:
-    """One PNG with the images in a row, each titled (sRGB-encoded, nearest-neighbour)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from vcsim.imageio import linear_to_srgb
-    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.6), dpi=120)
-    for ax, (title, image) in zip(axes, panels):
-        shown = linear_to_srgb(image)
-        ax.imshow(shown, cmap="gray" if shown.ndim == 2 else None, vmin=0, vmax=1,
-                  interpolation="nearest")
-        ax.set_title(title, fontsize=9)
-        ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def write_demo(cfg: DisplayConfig, target_name: str, folder: Path, bias: float = 0.0) -> dict:
-    """Solve ``cfg`` for a built-in target; write every image, a side-by-side PNG and metrics into
-    ``folder`` (the CLI's staged output folder, :meth:`vcsim.outputs.Outputs.folder`: it is put
-    in place when the whole run succeeded, so a failure leaves nothing half-written)."""
-    P = projection_for(cfg)
-    target = colour_target(cfg, make_target(target_name, cfg.lightfield_width, cfg.lightfield_height))
-    result = solve(P, target, bias=bias, progress=True)
-    report, shown = evaluate(P, result, target)
-    summary = {"config": cfg.name, "target": target_name, "bias": bias,
-               "geometry": geometry_report(cfg),
-               "prefiltered": {k: v for k, v in report.items() if k != "uncorrected"},
-               "uncorrected": report["uncorrected"]}
-    folder = Path(folder)
-    images = {"target": target, "pattern": result.pattern, "perceived": result.perceived, "uncorrected": shown}
-    for name, image in images.items():
-        write_exr(folder / f"{name}.exr", image)
-        write_png(folder / f"{name}.png", image)
-    u, c = summary["uncorrected"], summary["prefiltered"]
-    side_by_side(folder / "side_by_side.png", [
-        ("target", target),
-        (f"uncorrected: {u['psnr_db']:.1f} dB, contrast {u['contrast']:.2f}", shown),
-        (f"prefiltered: {c['psnr_db']:.1f} dB, contrast {c['contrast']:.2f}", result.perceived),
-    ])
-    (folder / "metrics.json").write_text(json_text(summary))
-    return summary

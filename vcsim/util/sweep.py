@@ -28,7 +28,7 @@ from functools import partial
 from threadpoolctl import threadpool_limits
 
 from vcsim.errors import VcsimError
-from vcsim.progress import progress_bar
+from vcsim.util.progress import progress_bar
 
 INLINE = "inline"
 

@@ -14,7 +14,7 @@ import numpy as np
 import OpenEXR
 
 from vcsim.errors import VcsimError, one_line
-from vcsim.outputs import MARK_KEY, WRITTEN_BY, atomic_file, public_path
+from vcsim.util.outputs import MARK_KEY, WRITTEN_BY, atomic_file, public_path
 
 
 def srgb_to_linear(values):
@@ -91,9 +91,9 @@ def _unwritable(path: Path, exc: Exception) -> VcsimError:
 
 def write_exr(path, image) -> Path:
     """Write a linear float image as a 32-bit float EXR (atomically: no half-written file), marked as
-    vcsim's (header attribute ``vcsim``, :mod:`vcsim.outputs`).
+    vcsim's (header attribute ``vcsim``, :mod:`vcsim.util.outputs`).
 
-    The caller claims ``path`` first (:class:`vcsim.outputs.Outputs`).
+    The caller claims ``path`` first (:class:`vcsim.util.outputs.Outputs`).
     """
     path = Path(path)
     data = np.ascontiguousarray(image, dtype=np.float32)

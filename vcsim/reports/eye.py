@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vcsim.config import DisplayConfig, eye_model
+from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.eyes import eye_fourier_psf, geometric_psf
+from vcsim.eyes import eye_fourier_psf, eye_model, geometric_psf
 from vcsim.eyes.psf import airy_first_zero_rad, blur_radius_mm
-from vcsim.imageio import write_exr, write_png
-from vcsim.outputs import json_text
+from vcsim.images.io import write_exr, write_png
+from vcsim.util.outputs import json_text
 
 REDUCED_MODEL_NOTE = ("the analytic solver's reduced (isoplanatic) model of a schematic eye uses this on-axis "
                       "wavefront for every display point and ignores field dependence")

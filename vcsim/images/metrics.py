@@ -186,7 +186,7 @@ def flip_error_map(image, reference, mask=None, ppd: float = 67.0) -> np.ndarray
         raise VcsimError("flip_score: images must be finite")
     if not (np.isfinite(ppd) and ppd > 0):
         raise VcsimError(f"flip_score: pixels per degree must be > 0 (got {ppd})")
-    from vcsim.imageio import linear_to_srgb
+    from vcsim.images.io import linear_to_srgb
     rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
 
