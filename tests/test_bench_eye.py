@@ -3,7 +3,7 @@
 import csv
 import json
 
-from vcsim.bench import EYE_CSV_COLUMNS, EYE_OUTPUTS
+from vcsim.bench.eye import EYE_CSV_COLUMNS, EYE_OUTPUTS
 from vcsim.cli import main
 
 

@@ -6,7 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from vcsim.bench import RENDER_CSV_COLUMNS, RENDER_OUTPUTS, samples_for_noise
+from vcsim.bench.common import samples_for_noise
+from vcsim.bench.render import RENDER_CSV_COLUMNS, RENDER_OUTPUTS
 from vcsim.cli import main
 
 

@@ -148,17 +148,18 @@ def test_bench_operator_prints_medians_and_ratios(capsys):
 def test_warnings_never_precede_an_error_and_show_once_on_success(capsys, monkeypatch):
     """A NumPy RuntimeWarning before a refusal is not printed (the one error line is); on success
     each distinct warning is one ``vcsim: warning:`` line."""
-    import vcsim.cli
+    import vcsim.cli.analytic
+    from vcsim.errors import VcsimError
 
     def warns_then(fails):
         def command(args):
             np.log(np.zeros(2))                      # RuntimeWarning: divide by zero, twice alike
             np.log(np.zeros(2))
             if fails:
-                raise vcsim.cli.VcsimError("a refusal")
+                raise VcsimError("a refusal")
         return command
     for fails, status in ((True, 2), (False, 0)):
-        monkeypatch.setattr(vcsim.cli, "cmd_info", warns_then(fails))
+        monkeypatch.setattr(vcsim.cli.analytic, "cmd_info", warns_then(fails))
         code, _, err = run(capsys, "info", "ipod-touch4")
         assert code == status
         expected = (["vcsim: error: a refusal"] if fails else
@@ -167,11 +168,11 @@ def test_warnings_never_precede_an_error_and_show_once_on_success(capsys, monkey
 
 
 def test_a_bug_is_one_line_and_exit_70_not_a_traceback(capsys, monkeypatch):
-    import vcsim.cli
+    import vcsim.cli.analytic
 
     def broken(args):
         raise KeyError("eye.focus_mm")
-    monkeypatch.setattr(vcsim.cli, "cmd_info", broken)
+    monkeypatch.setattr(vcsim.cli.analytic, "cmd_info", broken)
     code, _, err = run(capsys, "info", "ipod-touch4")
     assert code == 70 and err.strip().splitlines() == [
         "vcsim: internal error: KeyError: 'eye.focus_mm' (a bug in vcsim; rerun with VCSIM_DEBUG=1 for the traceback)"]
@@ -212,7 +213,7 @@ def test_a_full_disk_under_junit_writes_nothing(tmp_path, monkeypatch, capsys):
     import shutil
     from pathlib import Path
 
-    import vcsim.junit
+    import vcsim.validate.junit
     refs = Path(__file__).resolve().parents[1] / "validation" / "refs"
     shutil.copytree(refs / "ipod-crop-air", tmp_path / "refs" / "ipod-crop-air")
     write_exr(tmp_path / "refs" / "ipod-crop-air" / "reference.exr",
@@ -227,7 +228,7 @@ def test_a_full_disk_under_junit_writes_nothing(tmp_path, monkeypatch, capsys):
 
         def __exit__(self, *exc):
             return False
-    monkeypatch.setattr(vcsim.junit, "atomic_file", Full)
+    monkeypatch.setattr(vcsim.validate.junit, "atomic_file", Full)
     monkeypatch.chdir(tmp_path)
     code, _, err = run(capsys, "regress", "ipod-crop-air", "--refs", "refs", "--junit", "j.xml", "--out", "diag")
     assert code == 2 and err.strip() == "vcsim: error: cannot write j.xml: No space left on device"

@@ -16,6 +16,7 @@ import scipy.integrate
 
 from vcsim.config import Optics, load_config
 from vcsim.errors import VcsimError
+from vcsim.hardware import Hardware, build_hardware
 from vcsim.optics.wave import _sinc2_potential_exact, sinc2_potential, strip_widths
 from vcsim.projection import LightFieldProjection, Quadrature, assembly, interior_cells
 from vcsim.projection.wave_tables import Wave
@@ -24,9 +25,10 @@ CROP = ["panel.width_px=120", "panel.height_px=100"]
 
 
 def wave(cfg, nm: float | None = None):
-    """``cfg`` with the wave model, at ``nm`` (any value: the thin-lens path never checks it)."""
-    eye = cfg.eye if nm is None else dataclasses.replace(cfg.eye, wavelength_nm=nm)
-    return dataclasses.replace(cfg, optics=Optics("wave"), eye=eye)
+    """``cfg``'s hardware with the wave model, its light at ``nm`` (any value: the eye, built at the
+    config's own wavelength, is the same thin lens; only the holes' diffraction sees the light's)."""
+    light = cfg.eye if nm is None else dataclasses.replace(cfg.eye, wavelength_nm=nm)
+    return Hardware(dataclasses.replace(cfg, optics=Optics("wave"), eye=light), build_hardware(cfg).eye)
 
 
 def test_potential_table_matches_scipy_and_its_asymptote():

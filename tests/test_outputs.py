@@ -17,8 +17,8 @@ import pytest
 from vcsim.cli import main
 from vcsim.errors import VcsimError
 from vcsim.images.io import write_exr, write_png
-from vcsim.junit import JUnitCase, write_junit
 from vcsim.util.outputs import STAGING_PREFIX, STAMP, Outputs, is_marked, marked, read_stamp
+from vcsim.validate.junit import JUnitCase, write_junit
 
 SMALL = ["ipod-touch4", "--set", "panel.width_px=100", "--set", "panel.height_px=80"]
 REFS = Path(__file__).resolve().parents[1] / "validation" / "refs"

@@ -14,7 +14,7 @@ from conftest import monte_carlo_perceived, small_config
 
 from vcsim.eyes import ZernikeEye, eye_model
 from vcsim.eyes import zernike as zk
-from vcsim.eyes.reduced import reduced_eye
+from vcsim.hardware import build_hardware
 from vcsim.projection import LightFieldProjection, Quadrature, interior_cells
 
 
@@ -84,7 +84,7 @@ def test_pure_defocus_is_the_thin_lens_whose_prescription_differs_by_m(c20):
     thin = small_config(16, f"eye.prescription_d={cfg.eye.prescription_d + m!r}")
     A = LightFieldProjection(cfg, dtype=np.float64).sparse()
     B = LightFieldProjection(thin, dtype=np.float64).sparse()
-    assert reduced_eye(cfg.eye).residual is None                         # defocus factorises
+    assert build_hardware(cfg).reduced.residual is None                         # defocus factorises
     assert abs(A - B).max() <= 1e-9 * abs(B).max()
     base = LightFieldProjection(small_config(16), dtype=np.float64).sparse()
     assert abs(A - base).max() > 0.05 * abs(base).max()                  # and it is not the base eye
@@ -97,7 +97,7 @@ def test_an_astigmat_sees_vertical_lines_through_its_horizontal_meridian():
     (power M + J0 there, M - J0 along y), exactly, in the interior of both."""
     c22 = 0.5
     cfg = zernike_config(16, {5: c22})
-    red = reduced_eye(cfg.eye)
+    red = build_hardware(cfg).reduced
     assert red.residual is None and red.beta[0] != red.beta[1]         # the factorised path
     _, j0, _ = zk.power_vector([0, 0, 0, 0, 0, c22], cfg.eye.pupil_mm / 2)
     P = LightFieldProjection(cfg, dtype=np.float64)
@@ -208,7 +208,7 @@ def test_default_quadrature_is_converged_for_an_aberrated_eye():
 
 def test_schematic_eye_is_reduced_to_its_on_axis_wavefront():
     cfg = small_config(12, "eye.model=schematic")
-    traced, red = eye_model(cfg.eye), reduced_eye(cfg.eye)
+    traced, red = eye_model(cfg.eye), build_hardware(cfg).reduced
     assert red.field == "ignored" and "field dependence" in red.note
     P = LightFieldProjection(cfg)
     assert P.eye is red and P.eye.describe()["field_dependence"] == "ignored"

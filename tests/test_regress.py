@@ -9,7 +9,7 @@ import pytest
 from vcsim.cli import main
 from vcsim.config import load_config
 from vcsim.images.io import read_image, write_exr
-from vcsim.regress import (
+from vcsim.validate.regress import (
     CASES,
     case_config,
     load_reference,

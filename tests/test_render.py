@@ -7,9 +7,10 @@ import pytest
 
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
+from vcsim.hardware import conventional_config
 from vcsim.images.io import read_image
 from vcsim.projection import LightFieldProjection
-from vcsim.render import use_variant
+from vcsim.render import render_perceived, use_variant
 from vcsim.render.holes import render_through_holes
 from vcsim.render.photo import render_photograph
 from vcsim.render.scene import (
@@ -21,7 +22,6 @@ from vcsim.render.scene import (
     round_mask_mesh,
     scene_xml,
 )
-from vcsim.validate import conventional_config, render_perceived
 
 SCENES = Path(__file__).parent.parent / "scenes"
 SMALL = ["panel.width_px=160", "panel.height_px=120"]            # 32 x 24 pinholes of the iPod
@@ -213,7 +213,7 @@ def test_unmodelled_hardware_and_bad_input_are_refused():
 
 
 def test_no_usable_llvm_is_a_one_line_error_not_a_crash(monkeypatch):
-    import vcsim.render as render
+    import vcsim.render.variants as render
     monkeypatch.setattr(render, "_llvm_ok", lambda: False)
     monkeypatch.setattr(render, "_cuda_ok", lambda: False)
     assert render.default_variant() == "scalar_rgb"

@@ -141,3 +141,13 @@ def test_perceived_is_the_disk_blur_with_a_black_surround():
     seen = perceived(image, 4.0)
     assert seen[10, 10] == pytest.approx(1.0)
     assert seen[0, 0] < 0.5                                                 # the bezel is dark
+
+
+def test_a_blur_below_one_pixel_is_flagged():
+    """A 0.5 px defocus disk leaves little to correct, and the result says so; an eye's own PSF kernel
+    (any size) is not a defocus disk and gets no such flag."""
+    target = np.random.default_rng(3).random((24, 24))
+    assert any("below one pixel" in flag for flag in prefilter(target, 0.5, "wiener").flags)
+    assert not any("below one pixel" in flag for flag in prefilter(target, 3.0, "wiener").flags)
+    psf = disk_kernel(3.0)
+    assert not any("below one pixel" in flag for flag in prefilter(target, 0.5, "wiener", kernel=psf).flags)

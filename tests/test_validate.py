@@ -17,9 +17,9 @@ from vcsim.config import load_config
 from vcsim.images import metrics
 from vcsim.images.io import read_image, write_exr
 from vcsim.images.targets import make_target
-from vcsim.junit import JUnitCase, write_junit
 from vcsim.projection import LightFieldProjection
 from vcsim.validate import CASES, run_validation, write_validation, write_validation_junit
+from vcsim.validate.junit import JUnitCase, write_junit
 
 SMALL = ["--set", "panel.width_px=160", "--set", "panel.height_px=120"]
 CROP = ["panel.width_px=160", "panel.height_px=120"]
@@ -347,7 +347,7 @@ def test_band_contrast_puts_a_grating_in_its_band():
 
 
 def test_cell_z_test_is_regress_compare_and_handles_estimated_and_zero_variance():
-    from vcsim.regress import compare
+    from vcsim.validate.regress import compare
     rng = np.random.default_rng(1)
     reference = rng.random((24, 32))
     variance = np.full_like(reference, 1e-4)

@@ -27,7 +27,8 @@ from pathlib import Path
 import tomli_w
 
 from vcsim.errors import VcsimError, one_line
-from vcsim.eyes.build import eye_model, make_eye
+from vcsim.eyes.build import build_eye, eye_model, eye_spec
+from vcsim.eyes.navarro import accommodation_for_focus
 
 PRESETS = ("ipod-touch4", "tablet-300ppi", "ipod-touch4-camera")
 PINHOLE_SHAPES = ("square", "circle")
@@ -381,15 +382,10 @@ def _resolve_schematic(eye: dict) -> dict:
         raise VcsimError("eye.accommodation_d applies to the Navarro eye, not to an eye.surface table")
     for key in ("pupil_mm", "distance_mm"):
         _require(isinstance(eye.get(key), float) and eye[key] > 0, f"eye.{key} must be > 0 (got {eye.get(key)})")
-    common = {"pupil_mm": eye["pupil_mm"], "distance_mm": eye["distance_mm"],
-              "wavelength_nm": eye.get("wavelength_nm", 555.0)}
-    if eye.get("surface"):
-        model = make_eye("schematic", **common, surfaces=[dict(row) for row in eye["surface"]],
-                         focus_mm=eye.get("focus_mm"))
-    elif "focus_mm" in eye:
-        model = make_eye("schematic", **common, focus_mm=eye["focus_mm"])
-    else:
-        model = make_eye("schematic", **common, accommodation_d=eye.get("accommodation_d") or 0.0)
+    if not eye.get("surface"):             # the Navarro eye is built from its accommodation
+        eye["accommodation_d"] = (accommodation_for_focus(eye.pop("focus_mm"), eye.get("wavelength_nm", 555.0))
+                                  if "focus_mm" in eye else eye.get("accommodation_d") or 0.0)
+    model = build_eye(*eye_spec({**eye, "model": "schematic"}))    # the run's hardware gets this same eye
     eye["focus_mm"] = float(model.focus_mm)
     if model.accommodation_d is not None:
         eye["accommodation_d"] = float(model.accommodation_d)
@@ -501,6 +497,16 @@ def _validate_optics(cfg: DisplayConfig) -> None:
              f"mask.pinhole_size_mm = {m.pinhole_size_mm:g} mm is {size} ({longest:g} nm): "
              f"its diffraction (lambda/s = {angle:.3g} rad) is beyond the paraxial wave model "
              f"(at most {MAX_DIFFRACTION_ANGLE:g} rad, a hole of {longest * 1e-6 / MAX_DIFFRACTION_ANGLE:.3g} mm)")
+
+
+def wave_model_refusal(cfg: DisplayConfig) -> str | None:
+    """Why ``[optics] diffraction = "wave"`` cannot model ``cfg``'s mask (round holes, a hole of a few
+    wavelengths), or None when it can."""
+    try:
+        _validate_optics(dataclasses.replace(cfg, optics=Optics("wave")))
+    except VcsimError as exc:
+        return str(exc)
+    return None
 
 
 def _validate_eye(cfg: DisplayConfig) -> None:

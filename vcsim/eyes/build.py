@@ -3,6 +3,8 @@ configuration's ``[eye]`` section describes (:func:`eye_model`)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from vcsim.errors import VcsimError
 from vcsim.eyes.base import Eye
 from vcsim.eyes.navarro import navarro_eye
@@ -52,24 +54,61 @@ def make_eye(model: str, **params) -> Eye:
     raise VcsimError(f"unknown eye model {model!r} (one of {', '.join(MODELS)})")
 
 
+def eye_spec(section) -> tuple[str, dict]:
+    """The model name and the parameters a configuration's ``[eye]`` section (a
+    :class:`vcsim.config.Eye`, or its TOML-shaped mapping) builds its eye from, at its own
+    wavelength; the section's other fields (offsets, a derived focus) do not change the eye."""
+    get = section.get if isinstance(section, Mapping) else (lambda key, default=None: getattr(section, key, default))
+    common = {"pupil_mm": get("pupil_mm"), "distance_mm": get("distance_mm")}
+    nm = get("wavelength_nm", 555.0)
+    model = get("model", "thin-lens")
+    if model == "thin-lens":
+        return model, {**common, "focus_mm": get("focus_mm"), "reference_nm": nm}
+    if model == "zernike":
+        return model, {**common, "focus_mm": get("focus_mm"), "zernike_um": tuple(get("zernike_um", ())),
+                       "cylinder_d": get("cylinder_d", 0.0), "axis_deg": get("axis_deg") or 0.0, "reference_nm": nm}
+    if get("surface"):
+        return model, {**common, "surfaces": [dict(row) for row in get("surface")], "wavelength_nm": nm,
+                       "focus_mm": get("focus_mm")}
+    return model, {**common, "accommodation_d": get("accommodation_d"), "wavelength_nm": nm}
+
+
+_BUILT: dict[str, Eye] = {}         # the eyes built so far (the most recent MEMORY), by their parameters
+MEMORY = 32
+
+
+def _remember(key: str, build) -> Eye:
+    if key not in _BUILT:
+        if len(_BUILT) >= MEMORY:
+            _BUILT.pop(next(iter(_BUILT)))
+        _BUILT[key] = build()
+    return _BUILT[key]
+
+
+def build_eye(model: str, params: dict, wavelength_nm: float | None = None) -> Eye:
+    """The eye ``make_eye(model, **params)`` builds -- at ``wavelength_nm``, if given, by its
+    ``at_wavelength`` -- built once: the same parameters give the same object again (the last
+    :data:`MEMORY` kept), so a configuration's validation, the run's hardware and every consumer
+    share one eye per description and wavelength."""
+    key = f"{model}:{sorted(params.items())!r}"
+    base = _remember(key, lambda: _build(model, dict(params)))
+    if wavelength_nm is None:
+        return base
+    return _remember(f"{key}@{float(wavelength_nm)!r}", lambda: base.at_wavelength(wavelength_nm))
+
+
+def _build(model: str, params: dict) -> Eye:
+    if "zernike_um" in params:
+        params["zernike_um"] = list(params["zernike_um"])
+    return make_eye(model, **params)
+
+
 def eye_model(eye, wavelength_nm: float | None = None) -> Eye:
     """The :class:`vcsim.eyes.Eye` a configuration's ``[eye]`` section (:class:`vcsim.config.Eye`)
-    describes, at ``wavelength_nm`` (default its own).
+    describes, at ``wavelength_nm`` (default its own), built once (:func:`build_eye`).
 
     Every consumer (the projection, the Mitsuba sensors and hole sampler, the PSFs, ``vcsim eye``)
     asks this one object where a ray lands; a new model touches :mod:`vcsim.eyes` and this switch.
     """
-    nm = eye.wavelength_nm if wavelength_nm is None else wavelength_nm
-    common = {"pupil_mm": eye.pupil_mm, "distance_mm": eye.distance_mm}
-    if eye.model == "thin-lens":
-        model = make_eye("thin-lens", **common, focus_mm=eye.focus_mm, reference_nm=eye.wavelength_nm)
-    elif eye.model == "zernike":
-        model = make_eye("zernike", **common, focus_mm=eye.focus_mm, zernike_um=eye.zernike_um,
-                         cylinder_d=eye.cylinder_d, axis_deg=eye.axis_deg or 0.0, reference_nm=eye.wavelength_nm)
-    elif eye.surface:
-        model = make_eye("schematic", **common, surfaces=[dict(row) for row in eye.surface],
-                         wavelength_nm=eye.wavelength_nm, focus_mm=eye.focus_mm)
-    else:
-        model = make_eye("schematic", **common, accommodation_d=eye.accommodation_d,
-                         wavelength_nm=eye.wavelength_nm)
-    return model if nm == eye.wavelength_nm else model.at_wavelength(nm)
+    nm = None if wavelength_nm is None or wavelength_nm == eye.wavelength_nm else wavelength_nm
+    return build_eye(*eye_spec(eye), nm)

@@ -52,7 +52,7 @@ from vcsim.eyes.materials import navarro_medium as medium
 from vcsim.eyes.schematic import SchematicEye
 from vcsim.eyes.surfaces import OpticalSystem, Surface
 
-__all__ = ["VITREOUS_MM", "navarro_eye", "navarro_surfaces"]
+__all__ = ["VITREOUS_MM", "accommodation_for_focus", "navarro_eye", "navarro_surfaces"]
 
 VITREOUS_MM = 16.3203  # Escudero-Sanz & Navarro (1999): emmetropic at 543 nm
 VITREOUS_1985_MM = 16.40398  # Navarro et al. (1985) unaccommodated, 589.3 nm indices of its Table 1
@@ -107,6 +107,31 @@ def _focus_vergence(a: float, wavelength_nm: float, vitreous_mm: float) -> float
     return OpticalSystem(navarro_surfaces(a, vitreous_mm=vitreous_mm)).paraxial(wavelength_nm).focus_vergence_d
 
 
+def accommodation_for_focus(focus_mm: float, wavelength_nm: float = 555.0, *, vitreous_mm: float = VITREOUS_MM,
+                            max_accommodation_d: float = MAX_ACCOMMODATION_D) -> float:
+    """The Navarro eye's accommodation A whose paraxial focus (the retina's conjugate) lies
+    ``focus_mm`` in front of it (``inf`` allowed): a paraxial solve, no eye built. One-line
+    :class:`VcsimError` if it needs A < 0 (beyond the far point) or more than ``max_accommodation_d``."""
+    nm, max_d = check_wavelength_nm(wavelength_nm), float(max_accommodation_d)
+    try:
+        f = float(focus_mm)
+    except (TypeError, ValueError):
+        raise VcsimError(f"eye focus_mm must be a number, not {focus_mm!r}") from None
+    if not f > 0:
+        raise VcsimError(f"eye focus_mm must be positive, not {focus_mm!r}")
+    target = 0.0 if math.isinf(f) else 1000.0 / f
+    v0 = _focus_vergence(0.0, nm, vitreous_mm)
+    v1 = _focus_vergence(max_d, nm, vitreous_mm)
+    if target < v0 - 1e-12:
+        raise VcsimError(f"the Navarro eye cannot focus at {f:g} mm: it would need negative accommodation "
+                         f"(its far point is {1000.0 / v0 if v0 > 0 else math.inf:.4g} mm at {nm:g} nm)")
+    if target > v1:
+        raise VcsimError(f"the Navarro eye cannot focus at {f:g} mm: it needs more than {max_d:g} D of "
+                         f"accommodation (near point {1000.0 / v1:.4g} mm)")
+    return 0.0 if target <= v0 else brentq(lambda a: _focus_vergence(a, nm, vitreous_mm) - target,
+                                           0.0, max_d, xtol=1e-12, rtol=1e-14)
+
+
 def navarro_eye(pupil_mm: float = 6.0, distance_mm: float = 250.0, *, accommodation_d: float | None = None,
                 focus_mm: float | None = None, wavelength_nm: float = 555.0, vitreous_mm: float = VITREOUS_MM,
                 max_accommodation_d: float = MAX_ACCOMMODATION_D, mapping: str = "paraxial") -> SchematicEye:
@@ -148,23 +173,7 @@ def navarro_eye(pupil_mm: float = 6.0, distance_mm: float = 250.0, *, accommodat
     if accommodation_d is not None and focus_mm is not None:
         raise VcsimError("give the Navarro eye accommodation_d or focus_mm, not both")
     if focus_mm is not None:
-        try:
-            f = float(focus_mm)
-        except (TypeError, ValueError):
-            raise VcsimError(f"eye focus_mm must be a number, not {focus_mm!r}") from None
-        if not f > 0:
-            raise VcsimError(f"eye focus_mm must be positive, not {focus_mm!r}")
-        target = 0.0 if math.isinf(f) else 1000.0 / f
-        v0 = _focus_vergence(0.0, nm, vitreous_mm)
-        v1 = _focus_vergence(max_d, nm, vitreous_mm)
-        if target < v0 - 1e-12:
-            raise VcsimError(f"the Navarro eye cannot focus at {f:g} mm: it would need negative accommodation "
-                             f"(its far point is {1000.0 / v0 if v0 > 0 else math.inf:.4g} mm at {nm:g} nm)")
-        if target > v1:
-            raise VcsimError(f"the Navarro eye cannot focus at {f:g} mm: it needs more than {max_d:g} D of "
-                             f"accommodation (near point {1000.0 / v1:.4g} mm)")
-        acc = 0.0 if target <= v0 else brentq(lambda a: _focus_vergence(a, nm, vitreous_mm) - target,
-                                               0.0, max_d, xtol=1e-12, rtol=1e-14)
+        acc = accommodation_for_focus(focus_mm, nm, vitreous_mm=vitreous_mm, max_accommodation_d=max_d)
     else:
         acc = _check_accommodation(0.0 if accommodation_d is None else accommodation_d, max_d)
 

@@ -5,11 +5,13 @@ of its wavefront; a schematic eye enters as its on-axis wavefront (the field dep
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
-from vcsim.eyes.build import eye_model
+from vcsim.eyes.base import Eye
+from vcsim.eyes.schematic import SchematicEye
 from vcsim.eyes.zernike_eye import ZernikeEye
 
 SCHEMATIC_TERMS = 66   # the schematic eye's on-axis wavefront fit: OSA j = 0..65, radial orders <= 10
@@ -74,27 +76,25 @@ class ReducedEye:
                 "zernike_um": list(self.zernike_um)}
 
 
-_REDUCED: dict[str, ReducedEye] = {}
+_REDUCED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()     # eye -> its reduction, built once
 
 
-def reduced_eye(eye) -> ReducedEye:
-    """:class:`ReducedEye` of a configuration's ``[eye]`` (:class:`vcsim.config.Eye`), cached.
+def reduced_eye(model: Eye) -> ReducedEye:
+    """The :class:`ReducedEye` of an eye model (a :class:`vcsim.eyes.Eye`; not the thin lens, which
+    the projection integrates as it is), built once per eye object.
 
     The split uses only the eye package's own landing functions (OSA orientation is handled there):
     ``beta_x = -(P_x((1, 0), 0) - L_x((1, 0)))`` for a 1 mm pupil offset, likewise ``beta_y``, with
     ``L`` the landing of the wavefront less its c(2,0) and c(2,2) terms.
     """
-    key = repr(eye)
-    if key not in _REDUCED:
-        if len(_REDUCED) > 64:
-            _REDUCED.clear()
-        _REDUCED[key] = reduce_eye(eye)
-    return _REDUCED[key]
+    if model not in _REDUCED:
+        _REDUCED[model] = _reduce(model)
+    return _REDUCED[model]
 
 
-def reduce_eye(eye) -> ReducedEye:
-    model = eye_model(eye)
-    if eye.model == "schematic":
+def _reduce(model: Eye) -> ReducedEye:
+    kind = "schematic" if isinstance(model, SchematicEye) else "zernike"
+    if kind == "schematic":
         total = model.zernike_um(SCHEMATIC_TERMS)
         lens = ZernikeEye(model.pupil_mm, model.distance_mm, zernike_um=total, reference_nm=model.wavelength_nm)
         plate = total
@@ -105,7 +105,7 @@ def reduce_eye(eye) -> ReducedEye:
     else:
         lens = model
         plate = getattr(model, "wavefront_um", np.zeros(0))
-        field, note = "exact", f"the {eye.model} model is isoplanatic: reduced exactly"
+        field, note = "exact", f"the {kind} model is isoplanatic: reduced exactly"
     rest = np.array(plate, dtype=float)
     rest[4:6] = 0.0                                              # c(2,0), c(2,2): factorised into beta
     residual = (ZernikeEye(lens.pupil_mm, lens.distance_mm, zernike_um=rest, reference_nm=lens.wavelength_nm)
@@ -121,4 +121,4 @@ def reduce_eye(eye) -> ReducedEye:
         land = np.abs(residual.landing(grid, np.zeros_like(grid)))
         spread = tuple(float(v) * 1.02 + 1e-9 for v in land.max(axis=0))  # 2 %: between the samples
     coefficients = tuple(float(v) for v in lens.zernike_um(max(28, len(plate))))
-    return ReducedEye(eye.model, lens.pupil_mm, beta, residual, spread, coefficients, field, note)
+    return ReducedEye(kind, lens.pupil_mm, beta, residual, spread, coefficients, field, note)

@@ -101,8 +101,9 @@ class ZernikeEye(ThinLensEye):
         """The phase plate's own OSA coefficients (given ones plus the cylinder terms), um."""
         return self._extra_um.copy()
 
-    def _grad_display(self, ax, ay, xp=np):
-        """``grad W`` (dimensionless) at display-frame pupil points, display components."""
+    def wavefront_gradient_display(self, ax, ay, xp=np):
+        """``grad W`` (dimensionless) of the phase plate at display-frame pupil points, display
+        components (NumPy or Dr.Jit arrays, ``xp``): what the ``zernike_eye`` sensor inverts."""
         r = self.pupil_radius_mm
         ox, oy = zk.display_to_osa(ax / r, ay / r)
         gx, gy = zk.wavefront_gradient(self._extra_mm, ox, oy, xp=xp)
@@ -118,13 +119,13 @@ class ZernikeEye(ThinLensEye):
     def landing_xy(self, ax, ay, xx, xy, xp=np):
         """``P = X - A (1 - d_o/d_f) + d_o grad W(A)`` per component (operators only)."""
         b, d = self.blur_factor, self.distance_mm
-        gx, gy = self._grad_display(ax, ay, xp)
+        gx, gy = self.wavefront_gradient_display(ax, ay, xp)
         return xx - ax * b + d * gx, xy - ay * b + d * gy
 
     def wavefront_slope(self, pupil_xy) -> np.ndarray:
         """Defocus slope plus ``grad W`` (display coordinates)."""
         a = np.asarray(pupil_xy, dtype=float)
-        gx, gy = self._grad_display(a[..., 0], a[..., 1])
+        gx, gy = self.wavefront_gradient_display(a[..., 0], a[..., 1])
         return -a * (self.blur_factor / self.distance_mm) + np.stack([gx, gy], axis=-1)
 
     def zernike_um(self, n_terms: int = 28) -> np.ndarray:

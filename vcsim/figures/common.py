@@ -5,10 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from vcsim.reports.plotting import plt
 
 
 def write_figure(out: Path, name: str, header: list[str], rows: list[list], fig) -> tuple[Path, Path]:

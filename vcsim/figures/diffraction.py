@@ -59,9 +59,9 @@ def sweep_configs(base, quick: bool) -> list:
 def compare(cfg) -> dict:
     """One sweep point (module level, for Dask): :func:`vcsim.solvers.methods.diffraction_comparison`."""
     from vcsim.images.targets import make_target
-    from vcsim.solvers.methods import diffraction_comparison, with_diffraction
+    from vcsim.solvers.methods import diffraction_comparison
     target = make_target(TARGET, cfg.lightfield_width, cfg.lightfield_height)
-    return diffraction_comparison(with_diffraction(cfg, "wave"), target)
+    return diffraction_comparison(cfg, target)
 
 
 def make(out, *, config=None, overrides=(), scheduler=None, quick=False) -> dict:

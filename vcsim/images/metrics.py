@@ -274,7 +274,7 @@ def cell_z_test(test, expected, variance, mask=None, *, dof: int | None = None, 
     estimated as 0 from a few passes that all missed a faint light says nothing about the
     cell's noise. Its difference still counts in the global statistic.
 
-    Used by :mod:`vcsim.regress` (against references) and :mod:`vcsim.validate` (renders against
+    Used by :mod:`vcsim.validate.regress` (against references) and :mod:`vcsim.validate` (renders against
     the analytic predictions).
     """
     from scipy.stats import norm

@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.eyes.reduced import reduced_eye
+from vcsim.hardware import build_hardware
 from vcsim.optics import (
     circle_of_confusion_mm,
     refracted_offset,
@@ -17,7 +16,7 @@ from vcsim.projection.quadrature import Quadrature
 from vcsim.projection.wave_tables import Wave
 
 
-def interior_cells(cfg: DisplayConfig, quadrature: Quadrature | None = None) -> np.ndarray:
+def interior_cells(source, quadrature: Quadrature | None = None) -> np.ndarray:
     """Boolean (h, w) mask of cells farther than the blur radius from the display edge.
 
     The margin adds the largest chief-ray landing offset (rays from edge pinholes can land
@@ -25,18 +24,21 @@ def interior_cells(cfg: DisplayConfig, quadrature: Quadrature | None = None) -> 
     diffraction kernel on the panel (:class:`Wave`). All-ones patterns give 1 exactly here. The
     blur radius is the thin lens's ``a |1 - d_o/d_f| / 2``; for another eye model, per axis, that
     of its :class:`ReducedEye` (astigmatic lens plus the aberration's largest landing offset).
+    ``source``: a :class:`~vcsim.hardware.Hardware` or what builds one (a configuration).
     """
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
     kp = cfg.pinhole_pitch_mm
     half = np.array([cfg.width_mm, cfg.height_mm]) / 2
     eye = np.array([cfg.eye.offset_x_mm, cfg.eye.offset_y_mm])
     reach = (half + np.abs(eye) + cfg.eye.pupil_mm / 2) / cfg.eye.distance_mm
     landing = refracted_offset(reach, cfg.spacer.gap_mm, cfg.spacer.index).max()
-    wave = Wave.of(cfg, quadrature or Quadrature())
+    wave = Wave.of(hardware, quadrature or Quadrature())
     landing += 0.0 if wave is None else wave.reach_mm(cfg)
     if cfg.eye.model == "thin-lens":
         margin_x = margin_y = circle_of_confusion_mm(cfg.eye) / 2 + landing + kp
     else:
-        blur_x, blur_y = reduced_eye(cfg.eye).blur_radius_mm
+        blur_x, blur_y = hardware.reduced.blur_radius_mm
         margin_x, margin_y = blur_x + landing + kp, blur_y + landing + kp
     h, w = cfg.lightfield_height, cfg.lightfield_width
     x = (np.arange(w) + 0.5) * kp

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vcsim.config import DisplayConfig, channel_configs
+from vcsim.hardware import build_hardware
 from vcsim.images.patterns import as_rgb
 from vcsim.projection.operator import LightFieldProjection
 
@@ -19,13 +19,15 @@ class ChannelProjection:
     """Three :class:`~vcsim.projection.LightFieldProjection`, channel ``c`` seen by eye ``c``.
 
     ``apply`` maps an (H, W, 3) pattern to the (h, w, 3) perceived image (a grey pattern is shown
-    in all three channels); ``interior`` is the cells interior for every channel's eye. ``cfg`` is
-    the chromatic configuration; ``channels`` the monochromatic ones (R, G, B).
+    in all three channels); ``interior`` is the cells interior for every channel's eye. ``source`` is
+    the chromatic hardware (or its configuration, :attr:`cfg`); ``channels`` the monochromatic
+    hardware of each channel (R, G, B, :meth:`vcsim.hardware.Hardware.channels`).
     """
 
-    def __init__(self, cfg: DisplayConfig, **options):
-        self.cfg = cfg
-        self.channels = channel_configs(cfg)
+    def __init__(self, source, **options):
+        self.hardware = build_hardware(source)
+        self.cfg = self.hardware.cfg
+        self.channels = self.hardware.channels()
         self.projections = [LightFieldProjection(c, **options) for c in self.channels]
         self.pattern_shape = self.projections[0].pattern_shape
         self.perceived_shape = self.projections[0].perceived_shape
@@ -45,6 +47,8 @@ class ChannelProjection:
         return np.logical_and.reduce([P.interior() for P in self.projections])
 
 
-def projection_for(cfg: DisplayConfig):
-    """The operator of ``cfg``: a :class:`ChannelProjection` for a chromatic eye, else one projection."""
-    return ChannelProjection(cfg) if cfg.eye.chromatic else LightFieldProjection(cfg)
+def projection_for(source):
+    """The operator of ``source`` (a :class:`~vcsim.hardware.Hardware` or a configuration): a
+    :class:`ChannelProjection` for a chromatic eye, else one :class:`LightFieldProjection`."""
+    hardware = build_hardware(source)
+    return ChannelProjection(hardware) if hardware.cfg.eye.chromatic else LightFieldProjection(hardware)

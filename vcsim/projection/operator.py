@@ -74,9 +74,8 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.eyes.reduced import reduced_eye
+from vcsim.hardware import build_hardware
 from vcsim.optics import (
     circle_of_confusion_mm,
     disk_rect_area,
@@ -109,16 +108,15 @@ class LightFieldProjection:
     the :class:`ReducedEye` integrated (its ``describe()`` says what the reduction keeps).
     """
 
-    def __init__(self, cfg: DisplayConfig, quadrature: Quadrature | None = None,
-                 dtype=np.float32):
-        self.cfg = cfg
+    def __init__(self, source, quadrature: Quadrature | None = None, dtype=np.float32):
+        self.hardware = hardware = build_hardware(source)
+        self.cfg = cfg = hardware.cfg
         self.quadrature = quad = quadrature or Quadrature()
         self.perceived_shape = (cfg.lightfield_height, cfg.lightfield_width)
         self.pattern_shape = (cfg.panel.height_px, cfg.panel.width_px)
-        h, w = self.perceived_shape
         # the eye: the thin lens as it always was, any other model in its isoplanatic reduced form
-        self.eye = red = None if cfg.eye.model == "thin-lens" else reduced_eye(cfg.eye)
-        require_memory(cfg)
+        self.eye = red = hardware.reduced
+        require_memory(hardware)
 
         # ---- hole and pupil integration weights (exact disk/rectangle overlaps) ----
         s, a = cfg.mask.pinhole_size_mm, cfg.eye.pupil_mm
@@ -147,7 +145,7 @@ class LightFieldProjection:
                 extra_x, extra_y, block = aberration_shifts(red, cfg, quad, pupil_weight)
 
         # ---- per-axis overlaps; y runs downwards (row index), so the eye's y flips ----
-        self.wave = wave = Wave.of(cfg, quad)
+        self.wave = wave = Wave.of(hardware, quad)
         tx = axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, hole_edges, beta_x, extra_x, wave)
         ty = axis_table(cfg, cfg.panel.height_px, -cfg.eye.offset_y_mm, quad, hole_edges, beta_y, extra_y, wave)
         if wave is not None and extra_x is None:   # the diffracted operator: a sum of Kronecker products
@@ -221,19 +219,21 @@ class LightFieldProjection:
 
     def interior(self) -> np.ndarray:
         """Boolean (h, w) mask of the interior cells (:func:`interior_cells`)."""
-        return interior_cells(self.cfg, self.quadrature)
+        return interior_cells(self.hardware, self.quadrature)
 
 
-def require_memory(cfg: DisplayConfig) -> None:
+def require_memory(source) -> None:
     """Refuse (one line, before any work) a projection whose matrix cannot fit in memory.
 
     A lower bound: each of the h w cells sees at least (blur / pinhole pitch)^2 pinholes, 40 bytes
     per non-zero while it is assembled (the exact per-axis estimates follow in the build). With
     the wave model and an eye that couples x and y the matrix is assembled explicitly and is
     dense across the blur: each cell reaches every one of the (blur / pixel pitch)^2 pixels.
+    ``source``: a :class:`~vcsim.hardware.Hardware` or what builds one (a configuration).
     """
+    hardware = build_hardware(source)
+    cfg, red = hardware.cfg, hardware.reduced
     h, w = cfg.lightfield_height, cfg.lightfield_width
-    red = None if cfg.eye.model == "thin-lens" else reduced_eye(cfg.eye)
     blur_mm = circle_of_confusion_mm(cfg.eye) if red is None else 2 * max(red.blur_radius_mm)
     dense = cfg.optics.diffraction == "wave" and red is not None and red.residual is not None
     pitch, what = (cfg.panel.pitch_mm, "pixels (wave optics, an eye coupling x and y: dense)") if dense else \
@@ -244,7 +244,7 @@ def require_memory(cfg: DisplayConfig) -> None:
                    f"each blurred over {blur:.3g}^2 {what})")
 
 
-def row_operator(cfg: DisplayConfig, quadrature: Quadrature | None = None) -> sp.csr_matrix:
+def row_operator(source, quadrature: Quadrature | None = None) -> sp.csr_matrix:
     """The 1-D operator of one display row, for a square pupil (side ``eye.pupil_mm``): (w, W_px).
 
     With square holes and a square pupil the light field separates exactly, P = P_y (x) P_x, and
@@ -253,12 +253,14 @@ def row_operator(cfg: DisplayConfig, quadrature: Quadrature | None = None) -> sp
     A thin-lens eye only (a wavefront couples the axes). Cheap: the tests compare it with a
     brute-force 1-D diffraction simulation of a whole display row.
     """
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
     if cfg.eye.model != "thin-lens" or cfg.mask.pinhole_shape != "square":
         raise VcsimError("the row operator is the separable case: a thin-lens eye and square pinholes")
     quad = quadrature or Quadrature()
     s = cfg.mask.pinhole_size_mm
     table = axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, np.array([-s / 2, s / 2]),
-                        wave=Wave.of(cfg, quad))
+                        wave=Wave.of(hardware, quad))
     weight = (cfg.eye.pupil_mm / quad.pupil_cells) / (cfg.eye.pupil_mm * s * math.sqrt(cfg.panel.fill_factor))
     keep = table.valid.ravel()
     values = table.length.reshape(table.valid.size, -1).sum(axis=1)[keep] * weight

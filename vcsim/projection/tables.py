@@ -162,22 +162,8 @@ def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratur
         cell = np.repeat(cell_lo[:, None] + np.arange(n_cell), n_pix, axis=1)    # dc-major pairs
         pixel = np.tile(px_lo[:, None] + np.arange(n_pix), (1, n_cell))
     elif extra is None:
-        pix = px_lo[:, None] + np.arange(n_pix)                      # (holes, n_pix)
-        pix_lo = ((pix * p + p / 2 - half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
-        pix_hi = ((pix * p + p / 2 + half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
-        lengths, cells, pixels = [], [], []
-        for dc in range(n_cell):                                     # ~10 cell offsets
-            cell = cell_lo + dc
-            seen_lo = (cell * kp - hole_x)[:, None, None] + shift    # (holes, cells, subs)
-            seen_hi = seen_lo + kp
-            lo = np.maximum(np.maximum(seen_lo[:, None], pix_lo)[..., None], hole_edges[:-1])
-            hi = np.minimum(np.minimum(seen_hi[:, None], pix_hi)[..., None], hole_edges[1:])
-            lengths.append(np.maximum(hi - lo, 0.0).mean(axis=3))   # (holes, n_pix, cells, hole)
-            cells.append(np.broadcast_to(cell[:, None], pix.shape))
-            pixels.append(pix)
-        length = np.concatenate(lengths, axis=1)
-        cell = np.concatenate(cells, axis=1)
-        pixel = np.concatenate(pixels, axis=1)
+        length, cell, pixel = geometric_overlaps(shift, land0, land1, hole_x, hole_edges, cell_lo, px_lo, n_cell,
+                                                 n_pix, kp, p, half_emit)
     else:                # many virtual cells, each reaching few (cell, pixel) pairs: only those
         length = local_overlaps(shift, land0, land1, reach, hole_x, hole_edges, cell_lo, px_lo,
                                  n_cell, n_pix, kp, p, s, half_emit)
@@ -194,6 +180,28 @@ def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratur
     valid = take(used)
     length[~valid] = 0.0
     return AxisTable(length, np.where(valid, take(cell), 0), np.where(valid, take(pixel), 0), valid)
+
+
+def geometric_overlaps(shift, land0, land1, hole_x, hole_edges, cell_lo, px_lo, n_cell: int, n_pix: int,
+                       kp: float, p: float, half_emit: float):
+    """The geometric overlaps of every (cell, pixel) pair a pinhole reaches: the length of the
+    hole (per hole cell, averaged over the pupil cell's sub-samples) that is seen in the cell and
+    lands in the pixel's emitting interval -- an intersection of three intervals. Returns the
+    lengths (holes, pairs, pupil cells, hole cells) and each pair's cell and pixel index."""
+    pix = px_lo[:, None] + np.arange(n_pix)                      # (holes, n_pix)
+    pix_lo = ((pix * p + p / 2 - half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
+    pix_hi = ((pix * p + p / 2 + half_emit)[:, :, None, None] - land0[:, None]) / land1[:, None]
+    lengths, cells, pixels = [], [], []
+    for dc in range(n_cell):                                     # ~10 cell offsets
+        cell = cell_lo + dc
+        seen_lo = (cell * kp - hole_x)[:, None, None] + shift    # (holes, cells, subs)
+        seen_hi = seen_lo + kp
+        lo = np.maximum(np.maximum(seen_lo[:, None], pix_lo)[..., None], hole_edges[:-1])
+        hi = np.minimum(np.minimum(seen_hi[:, None], pix_hi)[..., None], hole_edges[1:])
+        lengths.append(np.maximum(hi - lo, 0.0).mean(axis=3))   # (holes, n_pix, cells, hole)
+        cells.append(np.broadcast_to(cell[:, None], pix.shape))
+        pixels.append(pix)
+    return np.concatenate(lengths, axis=1), np.concatenate(cells, axis=1), np.concatenate(pixels, axis=1)
 
 
 def local_overlaps(shift, land0, land1, reach, hole_x, hole_edges, cell_lo, px_lo, n_cell: int, n_pix: int,

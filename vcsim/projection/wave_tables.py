@@ -12,6 +12,7 @@ import numpy as np
 
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
+from vcsim.hardware import Hardware
 from vcsim.optics import (
     refracted_offset_slope,
 )
@@ -30,16 +31,18 @@ class Wave:
     margin_px: int                       # pixels kept past a hole's geometric reach, each side
 
     @classmethod
-    def of(cls, cfg: DisplayConfig, quad: Quadrature) -> Wave | None:
-        if cfg.optics.diffraction == "none":
+    def of(cls, hardware: Hardware, quad: Quadrature) -> Wave | None:
+        """The wave model of ``hardware``'s mask at its light's wavelength; None for geometric optics."""
+        if hardware.optics == "none":
             return None
         strips = quad.diffraction_strips
         if strips < 2 or strips % 2:
             raise VcsimError(f"the wave model needs an even number of hole strips >= 2 (got {strips})")
-        s, nm = cfg.mask.pinhole_size_mm, cfg.eye.wavelength_nm
+        s, nm, spacer = hardware.mask.pinhole_size_mm, hardware.wavelength_nm, hardware.spacer
         edges = np.linspace(-s / 2, s / 2, strips + 1)
-        reach = tail_margin_mm(nm, s, cfg.spacer.gap_mm / cfg.spacer.index, quad.diffraction_tail)
-        return cls(wavenumber_per_mm(nm), edges, strip_widths(edges, s), int(math.ceil(reach / cfg.panel.pitch_mm)))
+        reach = tail_margin_mm(nm, s, spacer.gap_mm / spacer.index, quad.diffraction_tail)
+        return cls(wavenumber_per_mm(nm), edges, strip_widths(edges, s),
+                   int(math.ceil(reach / hardware.panel.pitch_mm)))
 
     def reach_mm(self, cfg: DisplayConfig) -> float:
         """How far past the geometric landing the kept kernel reaches on the panel."""

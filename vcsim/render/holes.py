@@ -35,10 +35,10 @@ import numpy as np
 
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
-from vcsim.eyes import eye_model
-from vcsim.render import use_variant
+from vcsim.hardware import Hardware, build_hardware
 from vcsim.render.photo import RAY_BYTES, Photograph, check_pattern, pass_statistics
 from vcsim.render.scene import exposure, loaded_scene, require_film_memory
+from vcsim.render.variants import use_variant
 from vcsim.util import memory
 from vcsim.util.progress import progress_bar
 
@@ -66,15 +66,14 @@ def perceived_positions(mi, model, eye, x, y, ax, ay):
     return np.array(px) + eye.offset_x_mm, np.array(py) + eye.offset_y_mm
 
 
-def _trace_holes(mi, scene, cfg: DisplayConfig, rows: np.ndarray, per_hole: int, seed: int,
-                 hole_mm: float, sub: int = 1, model=None) -> np.ndarray:
+def _trace_holes(mi, scene, hardware: Hardware, rows: np.ndarray, per_hole: int, seed: int,
+                 hole_mm: float, sub: int = 1) -> np.ndarray:
     """Radiance summed per cell (h, w, 3) for ``per_hole`` rays through each hole in ``rows``;
-    with ``sub`` > 1 per sub-cell (h sub, w sub, 3), ``sub`` x ``sub`` squares per cell. ``model``:
-    the eye (:func:`vcsim.eyes.eye_model` of ``cfg.eye`` by default) that says where each ray is
-    perceived."""
+    with ``sub`` > 1 per sub-cell (h sub, w sub, 3), ``sub`` x ``sub`` squares per cell. The
+    hardware's eye says where each ray is perceived."""
     import drjit as dr
+    cfg, model = hardware.cfg, hardware.eye
     w, h, kp, eye = cfg.lightfield_width, cfg.lightfield_height, cfg.pinhole_pitch_mm, cfg.eye
-    model = eye_model(eye) if model is None else model
     n = len(rows) * w * per_hole
     sampler = mi.load_dict({"type": "independent"})
     sampler.seed(seed, n)
@@ -131,7 +130,7 @@ def check_hole_sampling(cfg: DisplayConfig, rays_per_cell: int, passes: int,
     return per_pass
 
 
-def render_through_holes(cfg: DisplayConfig, pattern: np.ndarray, *, rays_per_cell: int = 1024, seed: int = 0,
+def render_through_holes(source, pattern: np.ndarray, *, rays_per_cell: int = 1024, seed: int = 0,
                          passes: int = 8, conventional: bool = False, variant: str | None = None,
                          progress: bool = True, film_px_per_cell: int | None = None) -> Photograph:
     """Perceived image of ``pattern`` by hole sampling (see module doc).
@@ -146,8 +145,11 @@ def render_through_holes(cfg: DisplayConfig, pattern: np.ndarray, *, rays_per_ce
     :class:`vcsim.render.scene.Film`), in the camera's radiance units (a white pattern gives the
     exposure, :func:`vcsim.render.scene.exposure`). Its f x f block means are the perceived
     image times the exposure. (The film estimator's film frames what the camera sees around the
-    display too; this one covers the display's cells only.)
+    display too; this one covers the display's cells only.) ``source``: the
+    :class:`~vcsim.hardware.Hardware` rendered (or its configuration).
     """
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
     check_pattern(cfg, pattern, passes)
     per_pass = check_hole_sampling(cfg, rays_per_cell, passes, film_px_per_cell)
     mi = use_variant(variant)
@@ -163,14 +165,13 @@ def render_through_holes(cfg: DisplayConfig, pattern: np.ndarray, *, rays_per_ce
     h, w = cfg.lightfield_height, cfg.lightfield_width
     start = time.perf_counter()
     estimates, film = [], None
-    model = eye_model(cfg.eye)
-    with loaded_scene(mi, cfg, pattern, conventional=conventional) as scene:
+    with loaded_scene(mi, hardware, pattern, conventional=conventional) as scene:
         bar = progress_bar(passes * len(chunks), "render (hole sampling)", enabled=progress)
         for p in range(passes):
             total = 0.0
             for k, rows in enumerate(chunks):
-                total = total + _trace_holes(mi, scene, cfg, rows, per_pass, (seed * passes + p) * len(chunks) + k,
-                                             hole_mm, sub, model)
+                total = total + _trace_holes(mi, scene, hardware, rows, per_pass,
+                                             (seed * passes + p) * len(chunks) + k, hole_mm, sub)
                 bar.update()
             if film_px_per_cell is not None:        # the photograph: a running sum over passes
                 scaled = total * (sub * sub * exposure(cfg, conventional) / (per_pass * transmission * passes))

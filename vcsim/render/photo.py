@@ -20,9 +20,10 @@ import numpy as np
 
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
+from vcsim.hardware import build_hardware
 from vcsim.images.io import check_radiance
-from vcsim.render import use_variant
 from vcsim.render.scene import Film, exposure, film_for, loaded_scene
+from vcsim.render.variants import use_variant
 from vcsim.util import memory
 from vcsim.util.progress import progress_bar
 
@@ -73,7 +74,7 @@ def check_photograph(cfg: DisplayConfig, spp: int, passes: int, film_px_per_cell
     return film
 
 
-def render_photograph(cfg: DisplayConfig, pattern: np.ndarray, *, spp: int = 64, seed: int = 0, passes: int = 8,
+def render_photograph(source, pattern: np.ndarray, *, spp: int = 64, seed: int = 0, passes: int = 8,
                       conventional: bool = False, film_px_per_cell: int = 3, variant: str | None = None,
                       progress: bool = True) -> Photograph:
     """Render the display showing ``pattern`` (panel-sized, linear, [0, 1]) through the eye camera.
@@ -83,7 +84,8 @@ def render_photograph(cfg: DisplayConfig, pattern: np.ndarray, *, spp: int = 64,
 
     Parameters
     ----------
-    cfg : DisplayConfig
+    source : Hardware or DisplayConfig
+        The hardware photographed (:func:`vcsim.hardware.build_hardware`).
     pattern : (k h, k w[, 3]) array, linear radiance in [0, 1].
     spp, passes, seed : samples per film pixel in all, independent passes, render seed.
     conventional : a conventional display (no mask, no spacer).
@@ -96,13 +98,15 @@ def render_photograph(cfg: DisplayConfig, pattern: np.ndarray, *, spp: int = 64,
         The film (mean over passes), the perceived cells (exposure-normalised), their variance and
         each pass's estimate.
     """
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
     check_pattern(cfg, pattern, passes)
     film = check_photograph(cfg, spp, passes, film_px_per_cell)
     mi = use_variant(variant)
     scale = exposure(cfg, conventional)
     start = time.perf_counter()
     films = []
-    with loaded_scene(mi, cfg, pattern, conventional=conventional, film_px_per_cell=film_px_per_cell) as scene:
+    with loaded_scene(mi, hardware, pattern, conventional=conventional, film_px_per_cell=film_px_per_cell) as scene:
         bar = progress_bar(passes, "render", enabled=progress)
         for p in range(passes):
             films.append(np.array(mi.render(scene, seed=seed * passes + p, spp=spp // passes))[..., :3])

@@ -59,6 +59,7 @@ import numpy as np
 
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
+from vcsim.hardware import build_hardware
 from vcsim.optics import pinhole_area_mm2
 from vcsim.util import memory
 from vcsim.util.outputs import KINDS
@@ -317,11 +318,14 @@ def schematic_rows(model) -> list[dict]:
     return rows
 
 
-def sensor_xml(cfg: DisplayConfig, film: Film) -> str:
+def sensor_xml(source, film: Film, eye_key: str | None = None) -> str:
     """The eye's ``<sensor>`` block (with its comment): Mitsuba's ``thinlens`` for the thin-lens eye,
     vcsim's ``zernike_eye`` / ``schematic_eye`` plugins (:mod:`vcsim.render.sensors`) for the others.
-    All share ``film``'s geometry: square film pixels of ``film.pitch_mm`` on the display plane."""
-    from vcsim.eyes import eye_model
+    All share ``film``'s geometry: square film pixels of ``film.pitch_mm`` on the display plane.
+    ``eye_key``: the hardware's eye handed to the plugin in this process
+    (:func:`vcsim.render.sensors.handed_eye`) instead of one built from the block's parameters."""
+    hardware = build_hardware(source)
+    cfg, model = hardware.cfg, hardware.eye
     eye = cfg.eye
     far = _num(10 * eye.distance_mm + 10 * cfg.spacer.gap_mm)
     where = f'film {film.width}x{film.height}, {film.pitch_mm:.6g} mm per pixel on the display plane'
@@ -336,8 +340,8 @@ def sensor_xml(cfg: DisplayConfig, film: Film) -> str:
                 f'        <float name="near_clip" value="1"/>\n'
                 f'        <float name="far_clip" value="{far}"/>\n'
                 + _lookat(eye) + _film_xml(film))
-    model = eye_model(eye)
     plugin = sensor_plugin(cfg)
+    handed = "" if eye_key is None else f'        <string name="eye_key" value="{eye_key}"/>\n'
     if eye.model == "zernike":
         coeffs = ", ".join(_num(c) for c in model.wavefront_um)
         return (f'    <!-- eye: Zernike, thin lens focused at {model.base_focus_mm:.6g} mm plus the OSA wavefront '
@@ -350,7 +354,7 @@ def sensor_xml(cfg: DisplayConfig, film: Film) -> str:
                 f'        <string name="zernike_um" value="{coeffs}"/>\n'
                 f'        <float name="fov" value="{_num(film.fov_x_deg)}"/>\n'
                 f'        <float name="far_clip" value="{far}"/>\n'
-                + _lookat(eye) + _film_xml(film))
+                + handed + _lookat(eye) + _film_xml(film))
     rows = json.dumps(schematic_rows(model), separators=(", ", ": "))
     return (f'    <!-- eye: schematic ({getattr(model, "name", "schematic")}), traced through its surfaces at '
             f'{model.wavelength_nm:g} nm, power {model.power_d:.6g} D, focus {model.focus_mm:.6g} mm, '
@@ -363,16 +367,19 @@ def sensor_xml(cfg: DisplayConfig, film: Film) -> str:
             f'        <string name="surfaces" value={quoteattr(rows)}/>\n'
             f'        <float name="fov" value="{_num(film.fov_x_deg)}"/>\n'
             f'        <float name="far_clip" value="{far}"/>\n'
-            + _lookat(eye) + _film_xml(film))
+            + handed + _lookat(eye) + _film_xml(film))
 
 
-def scene_xml(cfg: DisplayConfig, *, conventional: bool = False, film_px_per_cell: int = 3,
-              pattern: str = "pattern.exr", spp: int = 64, mask_mesh: str = "mask.ply") -> str:
-    """Mitsuba 3 XML of the display (``conventional``: the panel at the mask plane, no mask).
+def scene_xml(source, *, conventional: bool = False, film_px_per_cell: int = 3, pattern: str = "pattern.exr",
+              spp: int = 64, mask_mesh: str = "mask.ply", eye_key: str | None = None) -> str:
+    """Mitsuba 3 XML of the display (``conventional``: the panel at the mask plane, no mask) of
+    ``source``, a :class:`~vcsim.hardware.Hardware` or its configuration.
 
     Round pinholes need the mesh of :func:`round_mask_mesh` at ``mask_mesh`` (relative to the
-    XML file); :func:`write_scene` writes both.
+    XML file); :func:`write_scene` writes both. ``eye_key``: see :func:`sensor_xml`.
     """
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
     check_renderable(cfg)
     film = film_for(cfg, film_px_per_cell)
     spacer = cfg.spacer.index > 1 and not conventional
@@ -392,7 +399,7 @@ def scene_xml(cfg: DisplayConfig, *, conventional: bool = False, film_px_per_cel
            f'    <!-- integrator: {integrator} -->\n'
            f'    <integrator type="path">\n        <integer name="max_depth" value="{depth}"/>\n'
            f'        <integer name="rr_depth" value="{depth + 1}"/>\n    </integrator>\n\n'
-           + sensor_xml(cfg, film) + '\n'
+           + sensor_xml(hardware, film, eye_key) + '\n'
            + f'    <bsdf type="diffuse" id="black"><rgb name="reflectance" value="0"/></bsdf>\n\n'
            f'    <!-- panel: {cfg.width_mm:.6g} x {cfg.height_mm:.6g} mm at z = {panel_z:.6g} -->\n']
     texture = ('<emitter type="area"><texture type="bitmap" name="radiance">'
@@ -423,17 +430,20 @@ def scene_xml(cfg: DisplayConfig, *, conventional: bool = False, film_px_per_cel
     return "".join(out)
 
 
-def write_scene(path: Path, cfg: DisplayConfig, *, pattern=None, conventional: bool = False,
-                film_px_per_cell: int = 3, spp: int = 64, texture_name: str = "pattern.exr") -> list[Path]:
-    """Write the scene XML and what it needs beside it: the round-pinhole mask mesh, and the panel
-    texture of ``pattern`` (when given) as ``texture_name``. Returns the files written."""
+def write_scene(path: Path, source, *, pattern=None, conventional: bool = False, film_px_per_cell: int = 3,
+                spp: int = 64, texture_name: str = "pattern.exr", eye_key: str | None = None) -> list[Path]:
+    """Write the scene XML of ``source`` (a :class:`~vcsim.hardware.Hardware` or its configuration)
+    and what it needs beside it: the round-pinhole mask mesh, and the panel texture of ``pattern``
+    (when given) as ``texture_name``. Returns the files written."""
     from vcsim.images.io import write_exr
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
     path = Path(path)
     files = [file for file, _ in scene_outputs(path, cfg, with_texture=pattern is not None,
                                                conventional=conventional, texture_name=texture_name)]
     mesh = path.with_suffix(".mask.ply")
-    path.write_text(scene_xml(cfg, conventional=conventional, film_px_per_cell=film_px_per_cell,
-                              pattern=texture_name, spp=spp, mask_mesh=mesh.name))
+    path.write_text(scene_xml(hardware, conventional=conventional, film_px_per_cell=film_px_per_cell,
+                              pattern=texture_name, spp=spp, mask_mesh=mesh.name, eye_key=eye_key))
     if mesh in files:
         write_ply(mesh, *round_mask_mesh(cfg))
     if pattern is not None:
@@ -456,16 +466,21 @@ def scene_outputs(path, cfg: DisplayConfig, *, with_texture: bool = False, conve
 
 
 @contextlib.contextmanager
-def loaded_scene(mi, cfg: DisplayConfig, pattern, *, conventional: bool = False, film_px_per_cell: int = 3):
-    """Yield the Mitsuba scene of ``cfg`` showing ``pattern`` (panel-sized, linear; grey or RGB),
-    written with its texture (and mask mesh) into a temporary folder."""
+def loaded_scene(mi, source, pattern, *, conventional: bool = False, film_px_per_cell: int = 3):
+    """Yield the Mitsuba scene of ``source``'s hardware showing ``pattern`` (panel-sized, linear;
+    grey or RGB), written with its texture (and mask mesh) into a temporary folder. Its eye
+    sensor is handed the hardware's own eye (:func:`vcsim.render.sensors.handed_eye`)."""
+    from vcsim.render.sensors import handed_eye
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
     plugin = sensor_plugin(cfg)
     if plugin is not None and mi.variant().startswith("scalar"):
         raise VcsimError(f"the {cfg.eye.model} eye is rendered by vcsim's vectorised sensor plugin {plugin}: "
                          "use a vectorised Mitsuba variant (llvm_ad_rgb or cuda_ad_rgb), not scalar_rgb")
-    with tempfile.TemporaryDirectory(prefix="vcsim-scene-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="vcsim-scene-") as tmp, handed_eye(hardware.eye) as key:
         xml = Path(tmp) / "scene.xml"
-        write_scene(xml, cfg, pattern=pattern, conventional=conventional, film_px_per_cell=film_px_per_cell)
+        write_scene(xml, hardware, pattern=pattern, conventional=conventional, film_px_per_cell=film_px_per_cell,
+                    eye_key=key)
         yield mi.load_file(str(xml))
 
 

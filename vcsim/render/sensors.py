@@ -41,6 +41,7 @@ light-tracing interface (``sample_direction``, ``pdf_direction``, ``eval``): cam
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
@@ -55,6 +56,7 @@ __all__ = ["EXIT_PUPIL_BINS", "PLUGINS", "EyeOptics", "exit_pupil_bounds", "real
            "trace_out_of_eye"]
 
 PLUGINS = ("zernike_eye", "schematic_eye")
+_HANDED: dict[str, object] = {}       # eyes handed to the sensors being loaded now (handed_eye)
 EXIT_PUPIL_BINS = 16          # radial bins of the schematic eye's exit-pupil bounds (pbrt: 64)
 _COARSE, _FINE, _RADII = 40, 64, 5
 _REGISTERED: set[str] = set()
@@ -350,15 +352,33 @@ sampling estimate the same perceived image. Needs ``import vcsim.render`` before
 """
 
 
-def _define(mi):
-    """The two sensor classes for Mitsuba's current variant."""
-    import drjit as dr
+@contextlib.contextmanager
+def handed_eye(eye):
+    """Hand ``eye`` (a :class:`vcsim.eyes.Eye`) to the sensor of a scene loaded in this process: yields
+    the key a scene's ``eye_key`` parameter names (:func:`vcsim.render.scene.sensor_xml`), so the
+    sensor asks the run's own eye instead of building one from the block's parameters (which a
+    scene file loaded elsewhere uses)."""
+    key = f"{id(eye):x}"
+    _HANDED[key] = eye
+    try:
+        yield key
+    finally:
+        _HANDED.pop(key, None)
 
-    from vcsim.eyes import SchematicEye, ZernikeEye
-    from vcsim.eyes.surfaces import drjit_namespace
 
-    xp = drjit_namespace()
+def _eye_of(props, plugin: str, pupil_mm: float, build):
+    """The handed eye (``eye_key``), checked against the block's pupil, or -- a scene file loaded on
+    its own -- ``build()`` from the block's parameters (read by the caller either way)."""
+    if "eye_key" not in props:
+        return build()
+    eye = _HANDED[str(props["eye_key"])]
+    if eye.pupil_mm != pupil_mm:
+        raise VcsimError(f"{plugin}: the handed eye's {eye.pupil_mm:g} mm pupil is not the scene's {pupil_mm:g} mm")
+    return eye
 
+
+def _base_class(mi, dr):
+    """What both eye sensors share: ray differentials, traversal, bounds, the world ray."""
     class _EyeSensor(mi.Sensor):
         def sample_ray_differential(self, time, sample1, sample2, sample3, active=True):
             ray, weight = self.sample_ray(time, sample1, sample2, sample3, active)
@@ -381,15 +401,24 @@ def _define(mi):
                            time, wavelengths)
             return ray, weight
 
-    class ZernikeEyeSensor(_EyeSensor):
+    return _EyeSensor
+
+
+def _zernike_class(mi, dr, base):
+    """``zernike_eye``: the thin lens plus the wavefront as a phase plate at the pupil."""
+    from vcsim.eyes import ZernikeEye
+
+    class ZernikeEyeSensor(base):
         __doc__ = ZERNIKE_DOC
 
         def __init__(self, props):
             mi.Sensor.__init__(self, props)
             _film_geometry(self, props, "zernike_eye")
             coeffs = [float(v) for v in str(props.get("zernike_um", "")).replace(",", " ").split()]
-            self.eye = ZernikeEye(2.0 * _required(props, "aperture_radius", "zernike_eye"), self.distance,
-                                  focus_mm=_required(props, "focus_distance", "zernike_eye"), zernike_um=coeffs)
+            pupil = 2.0 * _required(props, "aperture_radius", "zernike_eye")
+            focus = _required(props, "focus_distance", "zernike_eye")
+            self.eye = _eye_of(props, "zernike_eye", pupil,
+                               lambda: ZernikeEye(pupil, self.distance, focus_mm=focus, zernike_um=coeffs))
             self.m_needs_sample_3 = True
 
         def sample_ray(self, time, sample1, sample2, sample3, active=True):
@@ -399,7 +428,7 @@ def _define(mi):
             ax, ay = -disk.x, disk.y                     # display axes: local x is the display's -x
             # ---- the ray the contract sees at D: X = D + A beta - d_o grad W(A) ----
             eye = self.eye
-            gx, gy = eye._grad_display(ax, ay, dr)
+            gx, gy = eye.wavefront_gradient_display(ax, ay, dr)
             xx = dx + ax * eye.blur_factor - eye.distance_mm * gx
             xy = dy + ay * eye.blur_factor - eye.distance_mm * gy
             # ---- to the world (local: x = -display x, z towards the display) ----
@@ -410,7 +439,29 @@ def _define(mi):
         def to_string(self):
             return f"ZernikeEye[{self.eye!r}, film {2 * self.half_x:.6g} x {2 * self.half_y:.6g} mm]"
 
-    class SchematicEyeSensor(_EyeSensor):
+    return ZernikeEyeSensor
+
+
+def _schematic_tables(sensor, mi, dr) -> None:
+    """The schematic sensor's exit-pupil bounds per radial bin, as opaque Dr.Jit arrays."""
+    sensor.rho_max = abs(sensor.optics.magnification) * math.hypot(sensor.half_x, sensor.half_y)
+    table = exit_pupil_bounds(sensor.optics, sensor.rho_max, sensor.bins)
+    sensor.bounds = table
+    area = (table[:, 1] - table[:, 0]) * (table[:, 3] - table[:, 2])
+    scale = 1.0 / (math.pi * sensor.optics.pupil_radius_mm ** 2)
+    sensor._table = [mi.Float(np.ascontiguousarray(v, np.float32))
+                     for v in (table[:, 0], table[:, 1] - table[:, 0], table[:, 2], table[:, 3] - table[:, 2],
+                               area * scale)]
+    dr.make_opaque(*sensor._table)
+
+
+def _schematic_class(mi, dr, base):
+    """``schematic_eye``: real rays from the retina out through the exact conic surfaces."""
+    from vcsim.eyes import SchematicEye
+    from vcsim.eyes.surfaces import drjit_namespace
+    xp = drjit_namespace()
+
+    class SchematicEyeSensor(base):
         __doc__ = SCHEMATIC_DOC
 
         def __init__(self, props):
@@ -422,22 +473,14 @@ def _define(mi):
                 raise VcsimError(f"schematic_eye: surfaces is not a JSON list of rows ({exc})") from None
             iris = float(props["iris_radius"]) if "iris_radius" in props else None
             pupil = 2.0 * _required(props, "aperture_radius", "schematic_eye")
-            self.eye = SchematicEye.from_table(rows, pupil_mm=pupil, distance_mm=self.distance,
-                                               wavelength_nm=float(props.get("wavelength", 555.0)),
-                                               name="schematic_eye")
+            nm = float(props.get("wavelength", 555.0))
+            self.eye = _eye_of(props, "schematic_eye", pupil, lambda: SchematicEye.from_table(
+                rows, pupil_mm=pupil, distance_mm=self.distance, wavelength_nm=nm, name="schematic_eye"))
             self.optics = EyeOptics.of(self.eye, iris)
             self.bins = int(props.get("pupil_bins", EXIT_PUPIL_BINS))
             if self.bins < 1:
                 raise VcsimError("schematic_eye: pupil_bins must be >= 1")
-            self.rho_max = abs(self.optics.magnification) * math.hypot(self.half_x, self.half_y)
-            table = exit_pupil_bounds(self.optics, self.rho_max, self.bins)
-            self.bounds = table
-            area = (table[:, 1] - table[:, 0]) * (table[:, 3] - table[:, 2])
-            scale = 1.0 / (math.pi * self.optics.pupil_radius_mm ** 2)
-            self._table = [mi.Float(np.ascontiguousarray(v, np.float32))
-                           for v in (table[:, 0], table[:, 1] - table[:, 0], table[:, 2], table[:, 3] - table[:, 2],
-                                     area * scale)]
-            dr.make_opaque(*self._table)
+            _schematic_tables(self, mi, dr)
             self.m_needs_sample_3 = True
 
         def sample_ray(self, time, sample1, sample2, sample3, active=True):
@@ -469,7 +512,14 @@ def _define(mi):
             return (f"SchematicEye[{self.eye!r}, iris radius {self.optics.iris_radius_mm:.6g} mm, "
                     f"{self.bins} exit-pupil bins, film {2 * self.half_x:.6g} x {2 * self.half_y:.6g} mm]")
 
-    return {"zernike_eye": ZernikeEyeSensor, "schematic_eye": SchematicEyeSensor}
+    return SchematicEyeSensor
+
+
+def _define(mi):
+    """The two sensor classes for Mitsuba's current variant."""
+    import drjit as dr
+    base = _base_class(mi, dr)
+    return {"zernike_eye": _zernike_class(mi, dr, base), "schematic_eye": _schematic_class(mi, dr, base)}
 
 
 def register(mi=None) -> None:

@@ -20,11 +20,8 @@ from vcsim.util.outputs import json_text
 
 def side_by_side(path: Path, panels: list[tuple[str, np.ndarray]]) -> None:
     """One PNG with the images in a row, each titled (sRGB-encoded, nearest-neighbour)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from vcsim.images.io import linear_to_srgb
+    from vcsim.reports.plotting import plt
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.6), dpi=120)
     for ax, (title, image) in zip(axes, panels):
         shown = linear_to_srgb(image)

@@ -94,9 +94,7 @@ def psf_images(cfg: DisplayConfig, wavelength_nm: float | None = None, n_rays: i
 
 
 def _chart(path: Path, psfs: dict) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from vcsim.reports.plotting import plt
     s = psfs["summary"]
     half = psfs["fourier"].intensity.shape[0] // 2 * s["step_mm"]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.4), dpi=110)
@@ -132,3 +130,20 @@ def write_psf(cfg: DisplayConfig, folder: Path, wavelength_nm: float | None = No
     _chart(folder / "psf.png", psfs)
     (folder / "psf.json").write_text(json_text(psfs["summary"]) + "\n")
     return psfs["summary"]
+
+
+def format_eye_summary(summary: dict, name: str) -> str:
+    """``vcsim eye``'s text: model, focus, power, refraction, the RMS of the higher orders and the
+    OSA coefficients of :func:`eye_summary`."""
+    r, acc = summary["refraction"], summary["accommodation_d"]
+    terms = ", ".join(f"c{j}={c:+.4g}" for j, c in enumerate(summary["zernike_um"]) if abs(c) > 1e-9)
+    accommodation = f"   (accommodation {acc:.4g} D)" if acc is not None else ""
+    lines = [f"# {name}: {summary['model']} eye at {summary['wavelength_nm']:g} nm, {summary['pupil_mm']:g} mm "
+             f"entrance pupil, display at {summary['distance_mm']:g} mm",
+             f"focus_mm         {summary['focus_mm']:.6g}{accommodation}",
+             f"power_d          {summary['power_d']:.6g}",
+             f"refraction       M {r['M']:+.3f} D, J0 {r['J0']:+.3f} D, J45 {r['J45']:+.3f} D = "
+             f"{r['sphere_d']:+.2f} / {r['cylinder_d']:+.2f} x {r['axis_deg']:.0f}",
+             f"rms_hoa_um       {summary['rms_hoa_um']:.4g}",
+             f"zernike_um (OSA) {terms or 'none'}"]
+    return "\n".join(lines + ([f"note: {summary['note']}"] if "note" in summary else []))

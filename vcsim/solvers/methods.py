@@ -17,6 +17,7 @@ import numpy as np
 
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
+from vcsim.hardware import build_hardware
 from vcsim.images import metrics
 from vcsim.images.patterns import colour_target, scaled_target, uncorrected_pattern
 from vcsim.optics import geometry_report
@@ -91,12 +92,7 @@ def evaluate(P: LightFieldProjection, result: SolveResult, target: np.ndarray):
     return {**corrected, "flags": regime_flags(P.cfg), "uncorrected": uncorrected}, shown
 
 
-def with_diffraction(cfg: DisplayConfig, model: str) -> DisplayConfig:
-    """``cfg`` with ``optics.diffraction = model`` (``"none"`` or ``"wave"``)."""
-    return cfg if cfg.optics.diffraction == model else cfg.replace("optics", diffraction=model)
-
-
-def diffraction_comparison(cfg: DisplayConfig, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
+def diffraction_comparison(source, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
                            wave_result: SolveResult | None = None, progress: bool = False) -> dict:
     """What the holes' diffraction costs a prefilter, and how much a wave-aware solve wins back.
 
@@ -110,9 +106,13 @@ def diffraction_comparison(cfg: DisplayConfig, target: np.ndarray, *, bias: floa
     * ``lost_db`` = self - judged_wave (what ignoring diffraction costs), ``won_back_db`` =
       wave_aware - judged_wave; Michelson contrasts likewise; ``throughput``: the mask's open
       fraction.
+
+    ``source``: the :class:`~vcsim.hardware.Hardware` (or its configuration); both optics models
+    of its mask see the same eye.
     """
-    geometric, wave = with_diffraction(cfg, "none"), with_diffraction(cfg, "wave")
-    P_geo, P_wave = projection_for(geometric), projection_for(wave)
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
+    P_geo, P_wave = projection_for(hardware.with_optics("none")), projection_for(hardware.with_optics("wave"))
     mask = judged_cells(P_wave)
     target = colour_target(cfg, target)
     geo = solve(P_geo, target, bias=bias, method=method, progress=progress)
@@ -146,7 +146,7 @@ class MethodOutcome:
     layers: list[np.ndarray] = field(default_factory=list)
 
 
-def solve_method(cfg: DisplayConfig, target: np.ndarray, method: str = "fast", *, bias: float = 0.0,
+def solve_method(source, target: np.ndarray, method: str = "fast", *, bias: float = 0.0,
                  layers: int = 2, virtual: bool = False, partition: str = "winner-take-all",
                  threshold: float = 0.05, snr: float = 100.0, iterations: int | None = None,
                  negative_light: bool = False, progress: bool = False) -> MethodOutcome:
@@ -154,7 +154,7 @@ def solve_method(cfg: DisplayConfig, target: np.ndarray, method: str = "fast", *
 
     Parameters
     ----------
-    cfg : the display and eye.
+    source : the display and eye: a :class:`~vcsim.hardware.Hardware` or its configuration.
     target : (h, w[, 3]) array at the light-field resolution.
     method : one of :data:`SOLVE_METHODS`: ``fast``/``lbfgsb`` (light-field prefilter, Eq. 7.4),
         ``predistortion`` (Pamplona et al. 2012), ``inverse``/``wiener``/``richardson-lucy``/
@@ -171,6 +171,8 @@ def solve_method(cfg: DisplayConfig, target: np.ndarray, method: str = "fast", *
     -------
     :class:`MethodOutcome`, judged on :func:`vcsim.projection.judged_cells` of ``cfg``.
     """
+    hardware = build_hardware(source)
+    cfg = hardware.cfg
     if method not in SOLVE_METHODS:
         raise VcsimError(f"unknown method {method!r} (known: {', '.join(SOLVE_METHODS)})")
     if negative_light and method not in LAYERED_METHODS:
@@ -186,7 +188,7 @@ def solve_method(cfg: DisplayConfig, target: np.ndarray, method: str = "fast", *
     if method in LAYERED_METHODS:
         return _solve_layered(cfg, target, method, layers=layers, virtual=virtual, partition=partition,
                               threshold=threshold, snr=snr, iterations=iterations, negative_light=negative_light)
-    P = projection_for(cfg)
+    P = projection_for(hardware)
     judged_cells(P)                                   # refuse a display too small to judge, before solving
     target = colour_target(cfg, target)
     if method == "predistortion":
@@ -196,7 +198,8 @@ def solve_method(cfg: DisplayConfig, target: np.ndarray, method: str = "fast", *
         result = solve(P, target, bias=bias, method=method, progress=progress)
     report, _ = evaluate(P, result, target)
     if cfg.optics.diffraction == "wave" and method in METHODS:
-        report["diffraction"] = diffraction_comparison(cfg, target, bias=bias, method=method, wave_result=result,
+        report["diffraction"] = diffraction_comparison(hardware, target, bias=bias, method=method,
+                                                       wave_result=result,
                                                        progress=progress)
     display = (f"light-field display: a {cfg.panel.width_px}x{cfg.panel.height_px} panel pattern behind the "
                f"pinhole mask ({cfg.mask.pixels_per_pinhole}x{cfg.mask.pixels_per_pinhole} views per pinhole)")
@@ -241,3 +244,23 @@ def _solve_layered(cfg: DisplayConfig, target: np.ndarray, method: str, *, layer
               "flags": list(result.flags),
               "uncorrected": _judged(shown, target, mask, iterations=0, seconds=0.0), **extra}
     return MethodOutcome(method, display, pattern, seen, report, images)
+
+
+def format_outcome(outcome: MethodOutcome) -> str:
+    """``vcsim solve``'s text: what the pattern is for, the result beside the uncorrected baseline,
+    and, with the wave model, what diffraction costs a geometric prefilter."""
+    report = outcome.report
+    label = {"fast": "prefiltered", "lbfgsb": "prefiltered", "predistortion": "predistorted"}.get(outcome.method,
+                                                                                                 outcome.method)
+    lines = [f"pattern for the {outcome.display}",
+             f"{'':<14}{'objective':>12}{'PSNR dB':>10}{'contrast':>10}{'SSIM':>8}{'iters':>7}{'s':>8}"]
+    for name, row in ((label, report), ("uncorrected", report["uncorrected"])):
+        lines.append(f"{name[:14]:<14}{row['objective']:>12.4e}{row['psnr_db']:>10.2f}{row['contrast']:>10.3f}"
+                     f"{row['ssim']:>8.3f}{row['iterations']:>7d}{row['seconds']:>8.2f}")
+    if "diffraction" in report:
+        d = report["diffraction"]
+        lines.append(f"diffraction: a geometric prefilter, {d['psnr_db_geometric_self']:.2f} dB by its own model, "
+                     f"shows {d['psnr_db_geometric_judged_wave']:.2f} dB through the diffracting holes; this "
+                     f"wave-aware one {d['psnr_db_wave_aware']:.2f} dB ({d['won_back_db']:+.2f} dB of the "
+                     f"{d['lost_db']:.2f} dB lost won back)")
+    return "\n".join(lines)

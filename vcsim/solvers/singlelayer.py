@@ -274,7 +274,8 @@ def prefilter(target: np.ndarray, diameter_px: float, method: str = "wiener", *,
     target = np.asarray(target, dtype=np.float64)
     if target.ndim not in (2, 3) or not np.all(np.isfinite(target)):
         raise VcsimError("target must be a finite (h, w) or (h, w, C) image")
-    kernel = disk_kernel(diameter_px) if kernel is None else np.asarray(kernel, dtype=np.float64)
+    disk = kernel is None                      # the defocus disk, not an aberrated eye's PSF
+    kernel = disk_kernel(diameter_px) if disk else np.asarray(kernel, dtype=np.float64)
     pad = 2 * (kernel.shape[0] // 2) + 2
     h, w = target.shape[:2]
     widths = ((pad, pad), (pad, pad)) + (((0, 0),) if target.ndim == 3 else ())
@@ -283,51 +284,57 @@ def prefilter(target: np.ndarray, diameter_px: float, method: str = "wiener", *,
     extra = ((0, shape[0] - padded.shape[0]), (0, shape[1] - padded.shape[1]))
     padded = np.pad(padded, extra + (((0, 0),) if target.ndim == 3 else ()), mode="symmetric")
     K = otf(kernel, shape)
-    gain = float("nan")
-    with np.errstate(over="ignore", invalid="ignore"):
-        if method == "richardson-lucy":
-            raw = _richardson_lucy(padded, K, iterations)
-        else:
-            I = _fft(padded)
-            if method == "inverse":
-                G, X = _inverse(I, K, threshold)
-                gain = float(np.abs(G).max())
-            elif method == "wiener":
-                G, X = _wiener(I, K, snr)
-                gain = float(np.abs(G).max())
-            else:
-                raw = _gradient_prior(I, K, weight, alpha, iterations)
-            if method in ("inverse", "wiener"):
-                raw = _ifft(X)
+    raw, gain = _filtered(padded, K, method, threshold=threshold, snr=snr, iterations=iterations, weight=weight,
+                          alpha=alpha)
     raw = raw[pad:pad + h, pad:pad + w]
     flags = []
     if not np.all(np.isfinite(raw)):
         flags.append(f"{method}: non-finite values replaced by 0 (overflow)")
         raw = np.nan_to_num(raw, nan=0.0, posinf=0.0, neginf=0.0)
-    lo, hi = float(raw.min()), float(raw.max())
-    if negative_light:
-        pattern, ok = raw, True
-        if lo < 0 or hi > 1:
-            flags.append(f"negative light: pattern spans [{lo:.3g}, {hi:.3g}], not displayable")
-    else:
-        pattern, ok = normalize(raw)
-        if not ok:
-            flags.append(f"{method}: pattern is constant, min-max normalisation impossible (clipped)")
-        elif hi - lo > 4.0 * max(float(target.max() - target.min()), 1e-12):
-            flags.append(f"low contrast: normalisation compresses a pattern range of {hi - lo:.3g} "
-                         f"to 1 (Eq. 4.5)")
+    pattern = _displayable(raw, target, method, negative_light, flags)
     if np.isfinite(gain) and gain > GAIN_FLAG:
         near_zero = float(np.mean(np.abs(K) < 1.0 / GAIN_FLAG))
         flags.append(f"ill-conditioned: {method} gain up to {gain:.3g}x at MTF zeros "
                      f"({100 * near_zero:.1f}% of frequencies have |MTF| < {1 / GAIN_FLAG:g})")
     if method == "richardson-lucy" and iterations > 200:
         flags.append(f"richardson-lucy: {iterations} iterations amplify ringing (pattern range "
-                     f"{hi - lo:.3g})")
-    if kernel is None and diameter_px < 1.0 - 1e-6:
+                     f"{float(raw.max() - raw.min()):.3g})")
+    if disk and diameter_px < 1.0 - 1e-6:
         flags.append(f"blur {diameter_px:.2f} px is below one pixel: little to correct")
     seen = perceived(pattern, diameter_px, kernel)
     return SingleLayerResult(pattern, seen, target, method, float(diameter_px), not negative_light,
                              gain, time.perf_counter() - start, flags)
+
+
+def _filtered(padded: np.ndarray, K: np.ndarray, method: str, *, threshold: float, snr: float, iterations: int,
+              weight: float, alpha: float) -> tuple[np.ndarray, float]:
+    """The unnormalised prefiltered (padded) image by ``method``, and the filter's largest gain
+    (NaN for the iterative methods)."""
+    gain = float("nan")
+    with np.errstate(over="ignore", invalid="ignore"):
+        if method == "richardson-lucy":
+            return _richardson_lucy(padded, K, iterations), gain
+        I = _fft(padded)
+        if method == "gradient-prior":
+            return _gradient_prior(I, K, weight, alpha, iterations), gain
+        G, X = _inverse(I, K, threshold) if method == "inverse" else _wiener(I, K, snr)
+        return _ifft(X), float(np.abs(G).max())
+
+
+def _displayable(raw: np.ndarray, target: np.ndarray, method: str, negative_light: bool, flags: list) -> np.ndarray:
+    """The pattern as shown: min-max normalised into [0, 1] (Eq. 4.5), or with ``negative_light``
+    as it is; the flags say when that fails or costs the contrast."""
+    lo, hi = float(raw.min()), float(raw.max())
+    if negative_light:
+        if lo < 0 or hi > 1:
+            flags.append(f"negative light: pattern spans [{lo:.3g}, {hi:.3g}], not displayable")
+        return raw
+    pattern, ok = normalize(raw)
+    if not ok:
+        flags.append(f"{method}: pattern is constant, min-max normalisation impossible (clipped)")
+    elif hi - lo > 4.0 * max(float(target.max() - target.min()), 1e-12):
+        flags.append(f"low contrast: normalisation compresses a pattern range of {hi - lo:.3g} to 1 (Eq. 4.5)")
+    return pattern
 
 
 def solve_conventional(cfg: DisplayConfig, target: np.ndarray, method: str = "wiener", *,

@@ -39,8 +39,8 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vcsim import __version__
 from vcsim.errors import VcsimError, one_line
+from vcsim.version import __version__
 
 STAMP = ".vcsim-output.json"
 REFERENCE_MARK = "case.json"      # a regression reference case folder holds one

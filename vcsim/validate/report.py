@@ -25,18 +25,12 @@ import numpy as np
 from vcsim.config import DisplayConfig
 from vcsim.images import metrics
 from vcsim.images.metrics import CENTRE_FRACTION, EDGE_FRACTION
+from vcsim.reports.plotting import plt
 
 CASE_TITLES = {"conventional": "conventional display (the target, no mask)",
                "uncorrected": "light-field display, uncorrected (the target shown as is)",
                "prefiltered": "light-field display, prefiltered (the solved pattern)"}
 CASE_COLOURS = {"conventional": "#7f7f7f", "uncorrected": "#d62728", "prefiltered": "#1f77b4"}
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def _srgb(image):
@@ -87,39 +81,45 @@ def _cases(m: dict) -> list[str]:
 
 def case_panel(path: Path, name: str, run: dict) -> None:
     """The six panels of one case (see module doc) as one PNG."""
-    from scipy.stats import norm
-    from scipy.stats import t as student_t
-    plt = _plt()
     m, images, judged = run["metrics"], run["images"], run["judged"]
     c = m[name]
-    test, hist = c["z_test"], c["z_histogram"]
-    zlim = Z_MAP_LIMIT
     h, w = judged.shape
     row_h = 3.9 * min(1.2, max(0.45, h / w)) + 0.7
     height = 2 * row_h + 0.6
     fig, axes = plt.subplots(2, 3, figsize=(13.5, height), dpi=100)
     fig.subplots_adjust(left=0.01, right=0.955, top=1 - 0.85 / height, bottom=0.45 / height, wspace=0.3,
                         hspace=0.3)
+    _photo_panels(axes[0], name, c, images, judged)
+    _z_map_panel(fig, axes[1, 0], metrics.worst_channel(images[f"{name}_z"]), c["z_test"])
+    _z_histogram_panel(axes[1, 1], name, c["z_test"], c["z_histogram"])
+    _flip_panel(fig, axes[1, 2], images[f"{name}_flip"], name, c, m["flip_ppd"])
+    fig.suptitle(CASE_TITLES[name], fontsize=11, fontweight="bold")
+    fig.savefig(path, **PNG)
+    plt.close(fig)
+
+
+def _photo_panels(row, name: str, c: dict, images: dict, judged: np.ndarray) -> None:
+    """The photograph, and the rendered and predicted perceived images (dashed: the judged cells)."""
     photo = images[f"{name}_photo"] / c["photo"]["exposure"]
     photo_kind = ("hole-sampled" if c["photo"]["source"] == "hole sampling" else "Mitsuba film")
-    ax = axes[0, 0]
-    ax.imshow(_srgb(photo), interpolation="nearest")
-    ax.set_title(f"photograph ({photo_kind}, {photo.shape[1]}x{photo.shape[0]} px),\n"
-                 f"shown x{1 / c['photo']['exposure']:.3g} (1 / exposure)", fontsize=9)
-    for ax, kind in ((axes[0, 1], "rendered"), (axes[0, 2], "predicted")):
+    row[0].imshow(_srgb(photo), interpolation="nearest")
+    row[0].set_title(f"photograph ({photo_kind}, {photo.shape[1]}x{photo.shape[0]} px),\n"
+                     f"shown x{1 / c['photo']['exposure']:.3g} (1 / exposure)", fontsize=9)
+    for ax, kind in ((row[1], "rendered"), (row[2], "predicted")):
         r = c[kind]
         ax.imshow(_srgb(images[f"{name}_{kind}"]), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
         _interior_box(ax, judged)
         ax.set_title(f"{kind} perceived: PSNR {_num(r['psnr_db'], '.2f')} dB, SSIM {r['ssim']:.3f},\n"
                      f"RMS contrast {r['rms_contrast']:.3f}, FLIP {r['flip_error']:.3f}", fontsize=9)
-    for ax in axes[0]:
+    for ax in row:
         ax.set_xticks([])
         ax.set_yticks([])
-    # z map
-    ax = axes[1, 0]
+
+
+def _z_map_panel(fig, ax, z: np.ndarray, test: dict) -> None:
+    """The z map (a colour image: each cell's worst channel), failing cells circled."""
     cmap = plt.get_cmap("RdBu_r").with_extremes(bad="#d9d9d9")
-    z = metrics.worst_channel(images[f"{name}_z"])          # colour: each cell's worst channel
-    shown = ax.imshow(np.ma.masked_invalid(z), cmap=cmap, vmin=-zlim, vmax=zlim, interpolation="nearest")
+    shown = ax.imshow(np.ma.masked_invalid(z), cmap=cmap, vmin=-Z_MAP_LIMIT, vmax=Z_MAP_LIMIT, interpolation="nearest")
     bar = fig.colorbar(shown, ax=ax, extend="both", fraction=0.046, pad=0.02)
     bar.set_label("z (standard errors)", fontsize=8)
     bar.ax.tick_params(labelsize=7)
@@ -132,8 +132,13 @@ def case_panel(path: Path, name: str, run: dict) -> None:
     ax.set_title(f"z = (rendered - predicted) / sigma (grey: not judged)\n"
                  f"{'circled: ' if circled else ''}|z| > {test['z_threshold']:.2f} (Sidak): {len(rows)} cells "
                  f"({100 * test['failing_fraction']:.2f}%)", fontsize=9)
-    # z histogram
-    ax = axes[1, 1]
+
+
+def _z_histogram_panel(ax, name: str, test: dict, hist: dict) -> None:
+    """The histogram of z against N(0, 1) and Student t, with the Sidak threshold."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+    from scipy.stats import norm
+    from scipy.stats import t as student_t
     edges, counts = np.array(hist["edges"]), np.array(hist["counts"], dtype=float)
     width = np.diff(edges)
     total = counts.sum() + hist["below"] + hist["above"]
@@ -147,7 +152,6 @@ def case_panel(path: Path, name: str, run: dict) -> None:
         ax.axvline(level, color="#444", lw=0.8, ls=":")
     ax.set_yscale("log")
     ax.set_ylim(0.5 / (total * width[0]), 1.0)
-    from matplotlib.ticker import FuncFormatter, NullFormatter
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))     # plain text: no mathtext parsing
     ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_xlim(edges[0], edges[-1])
@@ -160,27 +164,24 @@ def case_panel(path: Path, name: str, run: dict) -> None:
                  + (f"\n{outside} cells beyond |z| > {edges[-1]:g} (not drawn)" if outside else ""), fontsize=9,
                  color="k" if test["passed"] else "#b00000")
     ax.legend(fontsize=7, loc="upper left", frameon=False)
-    # FLIP map
-    ax = axes[1, 2]
+
+
+def _flip_panel(fig, ax, flip: np.ndarray, name: str, c: dict, ppd: float) -> None:
+    """The FLIP error map of the rendered image against the goal or target."""
     flip_cmap = plt.get_cmap("magma").with_extremes(bad="#d9d9d9")
-    shown = ax.imshow(np.ma.masked_invalid(images[f"{name}_flip"]), cmap=flip_cmap, vmin=0, vmax=1,
-                      interpolation="nearest")
+    shown = ax.imshow(np.ma.masked_invalid(flip), cmap=flip_cmap, vmin=0, vmax=1, interpolation="nearest")
     bar = fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.02)
     bar.set_label("FLIP error", fontsize=8)
     bar.ax.tick_params(labelsize=7)
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_title(f"FLIP error, rendered vs {'goal' if name == 'prefiltered' else 'target'}\n"
-                 f"({m['flip_ppd']:.1f} cells per degree): mean {c['rendered']['flip_error']:.3f}", fontsize=9)
-    fig.suptitle(CASE_TITLES[name], fontsize=11, fontweight="bold")
-    fig.savefig(path, **PNG)
-    plt.close(fig)
+                 f"({ppd:.1f} cells per degree): mean {c['rendered']['flip_error']:.3f}", fontsize=9)
 
 
 def diffraction_chart(path: Path, run: dict) -> None:
     """Per case: the wave model's prediction and its difference from the geometric one, in the
     render's standard errors (what a diffracting photograph would add to the z map)."""
-    plt = _plt()
     m, images, judged = run["metrics"], run["images"], run["judged"]
     names = _cases(m)
     h, w = judged.shape
@@ -210,6 +211,23 @@ def diffraction_chart(path: Path, run: dict) -> None:
     plt.close(fig)
 
 
+def _diffraction_section(m: dict) -> str:
+    """The report's diffraction section: the wave model's verdict per case, or why it does not apply."""
+    g = m["geometry"]
+    if "diffraction_not_modelled" in m:
+        return (f"<p class=note>Mitsuba traces rays, and the prediction above is geometric too. The wave model does "
+                f"not apply to this display, so this report cannot say what its holes' diffraction changes: "
+                f"{html.escape(m['diffraction_not_modelled'])}.</p>")
+    return (f"""<p class=note>Mitsuba traces rays, and the prediction above is geometric too: their agreement cannot
+test diffraction. The wave model (<code>optics.diffraction = "wave"</code>, scalar, the pinholes' Wigner distribution at
+{g['wavelength_nm']:g} nm; Fresnel number {g['fresnel_number']:.2f}, diffraction
+{g['diffraction_to_view_ratio']:.2f} of a view) predicts the same display with diffracting holes. Where its
+prediction differs from the geometric one by more than the render's noise (the Z-test's limits: 0.2% of cells, global
+z within &plusmn;4), the render's agreement does not carry over to the real hardware.</p>
+{_diffraction_table(m)}
+<img class=chart src="diffraction.png" alt="wave-predicted images and their difference from the geometric ones">""")
+
+
 def _diffraction_table(m: dict) -> str:
     rows = "".join(
         f"<tr><td>{n}</td><td>{_num(d['geometric_psnr_db'], '.2f')}</td><td>{_num(d['wave']['psnr_db'], '.2f')}</td>"
@@ -224,7 +242,6 @@ def _diffraction_table(m: dict) -> str:
 
 def convergence_chart(path: Path, m: dict) -> None:
     """Agreement (solid) and noise floor (dashed) RMS against samples, log-log, per case."""
-    plt = _plt()
     fig, ax = plt.subplots(figsize=(7.2, 4.4), dpi=100, layout="tight")
     lows = []
     for name in _cases(m):
@@ -265,7 +282,6 @@ def convergence_chart(path: Path, m: dict) -> None:
 def contrast_chart(path: Path, m: dict) -> None:
     """Michelson (the seed's; ~1 for every photograph) and RMS contrast per case, and the RMS
     contrast per octave band of spatial frequency against the reference's."""
-    plt = _plt()
     names = _cases(m)
     fig, axes = plt.subplots(1, 3, figsize=(13.5, 3.6), dpi=100, layout="tight",
                              gridspec_kw={"width_ratios": [1, 1, 1.5]})
@@ -534,14 +550,7 @@ explain.</p>
 <img class=chart src="contrast.png" alt="Michelson, RMS and per-band contrast per case">
 {_band_table(m)}
 <h2>Diffraction</h2>
-<p class=note>Mitsuba traces rays, and the prediction above is geometric too: their agreement cannot test
-diffraction. The wave model (<code>optics.diffraction = "wave"</code>, scalar, the pinholes' Wigner distribution at
-{m['geometry']['wavelength_nm']:g} nm; Fresnel number {m['geometry']['fresnel_number']:.2f}, diffraction
-{m['geometry']['diffraction_to_view_ratio']:.2f} of a view) predicts the same display with diffracting holes. Where its
-prediction differs from the geometric one by more than the render's noise (the Z-test's limits: 0.2% of cells, global
-z within &plusmn;4), the render's agreement does not carry over to the real hardware.</p>
-{_diffraction_table(m)}
-<img class=chart src="diffraction.png" alt="wave-predicted images and their difference from the geometric ones">
+{_diffraction_section(m)}
 <h2>Convergence</h2>
 <img class=chart src="convergence.png" alt="agreement and noise floor against samples">
 <p class=note>The run's own independent passes, accumulated 1, 2, 4, &hellip; at a time: the RMS difference between
@@ -594,8 +603,43 @@ def write_report(folder: Path, cfg: DisplayConfig, run: dict) -> list[str]:
         written.append(f"{name}_panel.png")
     contrast_chart(folder / "contrast.png", m)
     convergence_chart(folder / "convergence.png", m)
-    diffraction_chart(folder / "diffraction.png", {**run, "metrics": m})
-    written += ["contrast.png", "convergence.png", "diffraction.png", "report.html"]
+    written += ["contrast.png", "convergence.png", "report.html"]
+    if "diffraction_not_modelled" not in m:
+        diffraction_chart(folder / "diffraction.png", {**run, "metrics": m})
+        written.append("diffraction.png")
     files = sorted({p.name for p in folder.iterdir() if p.is_file()} | set(written) | {"metrics.json"})
     (folder / "report.html").write_text(html_report(cfg, m, [f for f in files if f != "report.html"]))
     return written
+
+
+def format_validation(cfg: DisplayConfig, m: dict) -> str:
+    """``vcsim validate``'s text: per case rendered and predicted PSNR / SSIM, agreement, noise
+    floor and the Z-test's verdict; what the wave model changes; for a schematic eye the agreement
+    at the display's centre and edges."""
+    lines = [f"{'':<14}{'rendered PSNR/SSIM':>20}{'predicted PSNR/SSIM':>21}{'agreement dB':>14}{'noise floor':>12}"
+             f"{'beyond Sidak':>14}  verdict"]
+    for name in _cases(m):
+        r, p, z = m[name]["rendered"], m[name]["predicted"], m[name]["z_test"]
+        lines.append(f"{name:<14}{r['psnr_db']:>12.2f}{r['ssim']:>8.3f}{p['psnr_db']:>13.2f}{p['ssim']:>8.3f}"
+                     f"{m[name]['agreement_psnr_db']:>14.2f}{m[name]['noise_floor_psnr_db']:>12.2f}"
+                     f"{100 * z['failing_fraction']:>13.2f}%  "
+                     f"{'agrees within the noise' if z['passed'] else 'DISAGREES'}")
+    if "diffraction_not_modelled" in m:
+        lines.append(f"diffraction: not modelled, the wave model does not apply ({m['diffraction_not_modelled']})")
+    else:
+        lines.append(f"diffraction (the renders and predictions above are geometric; the wave model at "
+                     f"{cfg.eye.wavelength_nm:g} nm):")
+    for name in _cases(m) if "diffraction_not_modelled" not in m else ():
+        d = m[name]["diffraction"]
+        lines.append(f"  {name:<14}PSNR {d['geometric_psnr_db']:.2f} dB geometric, {d['wave']['psnr_db']:.2f} dB "
+                     f"wave ({-d['gap_db']:+.2f} dB); the two {d['z_rms']:.2f} render s.e. apart (RMS): "
+                     + ("within the render's noise, its agreement holds for the diffracting hardware"
+                        if d["meaningful"] else f"{100 * d['resolved_fraction']:.1f}% of cells beyond the noise, "
+                        "the agreement does not carry over to the diffracting hardware"))
+    field = m["prefiltered"]["field"]
+    if cfg.eye.model == "schematic" and field["edges"]["cells"] and field["centre"]["cells"]:
+        c, e = field["centre"], field["edges"]
+        lines.append(f"reduced (isoplanatic) eye model vs the exact-eye render, prefiltered: agreement "
+                     f"{c['agreement_psnr_db']:.2f} dB at the centre (noise floor {c['noise_floor_psnr_db']:.2f}), "
+                     f"{e['agreement_psnr_db']:.2f} dB at the edges (noise floor {e['noise_floor_psnr_db']:.2f})")
+    return "\n".join(lines)

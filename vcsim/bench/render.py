@@ -1,17 +1,26 @@
-"""``vcsim bench solve``: the seed pipeline and ours, timed side by side in one run.
+"""``vcsim bench render``: the two render estimators and the analytic model variants.
 
-Pipelines, at each size on the same display (default the ``ipod-touch4`` preset, resized):
+``bench_render`` measures, in one run on one display (default: a 64 x 48-pinhole crop of the
+``ipod-touch4`` preset with its real acrylic spacer, :data:`RENDER_CROP` + :data:`RENDER_BASE`):
 
-* ``seed``: P by ray sampling at the seed's density (7800 rays per perceived cell) + L-BFGS-B;
-* ``analytic_lbfgsb``: the analytic P (explicit float64 sparse matrix) + L-BFGS-B;
-* ``fast``: the analytic P + the fast solver (its own stopping rule);
-* ``fast_to_seed_psnr``: the same, stopped as soon as it reaches the seed pipeline's PSNR (the
-  seed's noisy ray-sampled P converges to a worse pattern, so this is the equal-PSNR timing).
-
-Every pattern is judged by the analytic model (the contract): ``psnr_db`` is the PSNR of its
-perceived image against the target over all cells, -10 log10 of the Eq. 7.4 objective (the mean
-squared residual). ``ratio`` is the seed's total time over the pipeline's. The fast pipelines are
-timed ``repeats`` times and their medians are reported.
+* noise per light-field cell against samples and seconds for plain path tracing of the
+  photograph (``film``, :func:`vcsim.render.photo.render_photograph`, samples per film pixel)
+  and hole sampling (``holes``, :func:`vcsim.render.holes.render_through_holes`, rays per
+  cell), on a white pattern (``noise_rel`` = sqrt(median over interior cells of the per-cell
+  variance estimate) / mean perceived value) and on a light-field prefiltered pattern
+  (``noise`` = sqrt(mean variance), and ``rms_vs_reference``), in perceived units where a white
+  pattern is 1;
+* the analytic operator in four variants {finite pinhole (the config's size), ideal pinhole
+  (1e-3 mm)} x {refraction (the config's index), air (index 1)}: RMS error over interior cells
+  of its prediction of the prefiltered pattern against a high-sample hole-sampling render (the
+  reference, whose own noise floor sqrt(mean variance) is reported), against the median time
+  to build the operator and apply it;
+* the samples each estimator needs for 2% relative noise per cell on the white pattern (log-log
+  interpolation between measured points; beyond them a power-law fit, flagged) and the seconds
+  that costs at the full display size: hole sampling measured there at those samples, the
+  photograph measured at ``film_probe_spp`` (or the needed spp, if fewer) and scaled linearly
+  in spp if that is fewer than needed (flagged). ``quick`` skips the full-size renders and
+  extrapolates from the crop (seconds scale with samples x cells), also flagged.
 """
 
 from __future__ import annotations
@@ -19,190 +28,44 @@ from __future__ import annotations
 import math
 import os
 import statistics
-import time
 from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
 
+from vcsim.bench.common import cell_noise, power_fit, samples_for_noise, seconds_fit, timed
 from vcsim.config import DisplayConfig, apply_overrides, from_dict, load_config
-from vcsim.images.patterns import colour_target, scaled_target
 from vcsim.images.targets import make_target
-from vcsim.projection import LightFieldProjection, judged_cells, projection_for
-from vcsim.projection.raysampled import sampled_projection
-from vcsim.solvers.lightfield import solve_fast, solve_lbfgsb
-from vcsim.solvers.methods import with_diffraction
-
-
-def _timed(fn):
-    start = time.perf_counter()
-    value = fn()
-    return value, time.perf_counter() - start
-
-
-def bench_solve(config: str = "ipod-touch4", overrides=(), sizes=(64, 128, 256),
-                target: str = "camera", repeats: int = 3, progress: bool = True) -> list[dict]:
-    """Rows of {pinholes, pipeline, build_s, solve_s, total_s, ratio, psnr_db, iterations}.
-
-    Every size is checked first (an interior large enough to judge, :func:`judged_cells`; the
-    operator's memory, :func:`vcsim.projection.require_memory`), so a bad one fails before the
-    others have run.
-    """
-    from vcsim.projection import require_memory
-    base = load_config(config, list(overrides))
-    displays = [base.cropped(n) for n in sizes]
-    for cfg in displays:
-        require_memory(cfg)
-        judged_cells(cfg)
-    rows = []
-    for cfg in displays:
-        rows += _bench_solve_size(cfg, target, repeats, progress)
-    return rows
-
-
-def _bench_solve_size(cfg, target: str, repeats: int, progress: bool) -> list[dict]:
-    """The four pipelines of :func:`bench_solve` on one (square) display."""
-    n = cfg.lightfield_width
-    goal = scaled_target(make_target(target, n, n), 0.0)
-    P = LightFieldProjection(cfg)
-
-    def row(pipeline, build_s, solve_s, result):
-        mse = float(np.mean((P.apply(result.pattern) - goal) ** 2))
-        return {"pinholes": n, "pipeline": pipeline, "build_s": build_s, "solve_s": solve_s,
-                "total_s": build_s + solve_s, "psnr_db": -10 * math.log10(mse),
-                "iterations": result.iterations}
-
-    def fast_pipeline(name, **options):
-        runs = []
-        for _ in range(max(1, repeats)):
-            fresh, build = _timed(lambda: LightFieldProjection(cfg))
-            runs.append((build, solve_fast(fresh, goal, **options)))
-        return row(name, statistics.median(b for b, _ in runs),
-                   statistics.median(r.seconds for _, r in runs), runs[-1][1])
-
-    seed_matrix, seed_build = _timed(lambda: sampled_projection(cfg, progress=progress))
-    seed_result = solve_lbfgsb(P, goal, matrix=seed_matrix, progress=progress)
-    seed = row("seed", seed_build, seed_result.seconds, seed_result)
-    explicit, build = _timed(lambda: LightFieldProjection(cfg).sparse())
-    analytic_result = solve_lbfgsb(P, goal, matrix=explicit, progress=progress)
-    analytic = row("analytic_lbfgsb", build, analytic_result.seconds, analytic_result)
-    fast = fast_pipeline("fast")
-    equal = fast_pipeline("fast_to_seed_psnr", stop_objective=10 ** (-seed["psnr_db"] / 10))
-    for r in (seed, analytic, fast, equal):
-        r["ratio"] = seed["total_s"] / r["total_s"]
-    return [seed, analytic, fast, equal]
-
-
-def format_table(rows: list[dict]) -> str:
-    head = (f"{'pinholes':>9} {'pipeline':<19}{'build s':>9}{'solve s':>9}{'total s':>9}{'x seed':>9}"
-            f"{'PSNR dB':>9}{'iters':>7}")
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        lines.append(f"{r['pinholes']:>7}^2 {r['pipeline']:<19}{r['build_s']:>9.3f}{r['solve_s']:>9.3f}"
-                     f"{r['total_s']:>9.3f}{r['ratio']:>9.1f}{r['psnr_db']:>9.3f}{r['iterations']:>7}")
-    return "\n".join(lines)
-
-
-def _predict(cfg, pattern):
-    """The analytic perceived image of ``pattern``, operator build included (what a model costs)."""
-    return LightFieldProjection(cfg).apply(pattern)
-
-
-def _median_time(fn, repeats: int) -> float:
-    return statistics.median(_timed(fn)[1] for _ in range(max(1, repeats)))
-
-
-def bench_operator(configs=("ipod-touch4", "tablet-300ppi"), overrides=(), repeats: int = 7) -> list[dict]:
-    """Build / apply / adjoint medians of the analytic P, beside plain float64 SciPy products, and
-    of the wave model's P (``optics.diffraction = "wave"``) beside the geometric one, in one run.
-
-    Rows per config: geometric then wave, {config, optics, pinholes, stored (values held: the
-    matrix's non-zeros; for the wave model's Kronecker terms their 1-D factors' non-zeros),
-    build_s, apply_s, adjoint_s, scipy_apply_s, scipy_adjoint_s, apply_speedup, adjoint_speedup
-    (geometric only: the wave model's explicit matrix is dense across each cell's blur),
-    build_vs_geometric, apply_vs_geometric, adjoint_vs_geometric}; one grey channel.
-    """
-    rows = []
-    for name in configs:
-        cfg = load_config(name, list(overrides))
-        geometric = _operator_row(name, with_diffraction(cfg, "none"), repeats, explicit=True)
-        wave = _operator_row(name, with_diffraction(cfg, "wave"), repeats, explicit=False)
-        for key in ("build", "apply", "adjoint"):
-            wave[f"{key}_vs_geometric"] = wave[f"{key}_s"] / geometric[f"{key}_s"]
-            geometric[f"{key}_vs_geometric"] = 1.0
-        rows += [geometric, wave]
-    return rows
-
-
-def _operator_row(name: str, cfg, repeats: int, explicit: bool) -> dict:
-    """One row of :func:`bench_operator` (``explicit``: also time SciPy on the explicit matrix)."""
-    build = _median_time(lambda: LightFieldProjection(cfg), max(1, repeats // 2))
-    P = LightFieldProjection(cfg)
-    x = np.random.default_rng(0).random(P.pattern_shape).astype(np.float32)
-    y = P.apply(x)
-    row = {"config": name, "optics": cfg.optics.diffraction,
-           "pinholes": f"{cfg.lightfield_width}x{cfg.lightfield_height}", "stored": P.stored_values, "build_s": build,
-           "apply_s": _median_time(lambda: P.apply(x), repeats),
-           "adjoint_s": _median_time(lambda: P.adjoint(y), repeats)}
-    if explicit:
-        A = P.sparse()
-        At = A.T.tocsr()
-        row["scipy_apply_s"] = _median_time(lambda: A @ x.ravel().astype(np.float64), repeats)
-        row["scipy_adjoint_s"] = _median_time(lambda: At @ y.ravel().astype(np.float64), repeats)
-        row["apply_speedup"] = row["scipy_apply_s"] / row["apply_s"]
-        row["adjoint_speedup"] = row["scipy_adjoint_s"] / row["adjoint_s"]
-    return row
-
-
-def format_operator_table(rows: list[dict]) -> str:
-    head = (f"{'config':<15}{'optics':>7}{'pinholes':>9}{'stored':>11}{'build s':>9}{'apply s':>9}{'adjoint s':>10}"
-            f"{'scipy64 apply':>14}{'scipy64 adj':>12}{'x apply':>8}{'x adj':>7}{'build/geo':>10}{'apply/geo':>10}")
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        scipy = (f"{r['scipy_apply_s']:>14.4f}{r['scipy_adjoint_s']:>12.4f}{r['apply_speedup']:>8.1f}"
-                 f"{r['adjoint_speedup']:>7.1f}" if "scipy_apply_s" in r else f"{'-':>14}{'-':>12}{'-':>8}{'-':>7}")
-        lines.append(f"{r['config']:<15}{r['optics']:>7}{r['pinholes']:>9}{r['stored']:>11}{r['build_s']:>9.3f}"
-                     f"{r['apply_s']:>9.4f}{r['adjoint_s']:>10.4f}{scipy}"
-                     f"{r['build_vs_geometric']:>10.2f}{r['apply_vs_geometric']:>10.2f}")
-    return "\n".join(lines)
-
-
-# ---- vcsim bench render: the two render estimators and the analytic model variants -----------
-#
-# ``bench_render`` measures, in one run on one display (default: a 64 x 48-pinhole crop of the
-# ``ipod-touch4`` preset with its real acrylic spacer, :data:`RENDER_CROP` + :data:`RENDER_BASE`):
-#
-# * noise per light-field cell against samples and seconds for plain path tracing of the
-#   photograph (``film``, :func:`vcsim.render.photo.render_photograph`, samples per film pixel)
-#   and hole sampling (``holes``, :func:`vcsim.render.holes.render_through_holes`, rays per
-#   cell), on a white pattern (``noise_rel`` = sqrt(median over interior cells of the per-cell
-#   variance estimate) / mean perceived value) and on a light-field prefiltered pattern
-#   (``noise`` = sqrt(mean variance), and ``rms_vs_reference``), in perceived units where a white
-#   pattern is 1;
-# * the analytic operator in four variants {finite pinhole (the config's size), ideal pinhole
-#   (1e-3 mm)} x {refraction (the config's index), air (index 1)}: RMS error over interior cells
-#   of its prediction of the prefiltered pattern against a high-sample hole-sampling render (the
-#   reference, whose own noise floor sqrt(mean variance) is reported), against the median time
-#   to build the operator and apply it;
-# * the samples each estimator needs for 2% relative noise per cell on the white pattern (log-log
-#   interpolation between measured points; beyond them a power-law fit, flagged) and the seconds
-#   that costs at the full display size: hole sampling measured there at those samples, the
-#   photograph measured at ``film_probe_spp`` (or the needed spp, if fewer) and scaled linearly
-#   in spp if that is fewer than needed (flagged). ``quick`` skips the full-size renders and
-#   extrapolates from the crop (seconds scale with samples x cells), also flagged.
+from vcsim.projection import LightFieldProjection, judged_cells
 
 RENDER_PRESET = "ipod-touch4"
+
+
 RENDER_BASE = ("spacer.index=1.49",)                           # the prototype's acrylic spacer
+
+
 RENDER_CROP = (64, 48)                   # pinholes (w, h) of the bench display: 320 x 240 px at k = 5
+
+
 RENDER_QUICK_CROP = (20, 16)             # the same with --quick (100 x 80 px at k = 5)
+
+
 IDEAL_PINHOLE_MM = 1e-3
+
+
 NOISE_AIM = 0.02
+
+
 RENDER_PLAN = {   # film: samples per film pixel; holes: rays per cell; reference: holes rays per cell
     False: {"film": (16, 64, 256, 1024, 4096), "holes": (64, 256, 1024, 4096, 16384), "reference": 32768},
     True: {"film": (16, 64, 256), "holes": (64, 256, 1024), "reference": 4096},
 }
+
+
 RENDER_CSV_COLUMNS = ("kind", "name", "pattern", "pinholes", "samples", "rays_per_cell", "seconds", "mean",
                       "noise_rel", "noise", "rms_vs_reference", "bias_estimate", "note")
+
+
 RENDER_OUTPUTS = ("bench_render.png", "noise_vs_samples.png", "bench_render.csv", "bench_render.json")
 
 
@@ -223,38 +86,6 @@ def _render_configs(config, overrides, quick: bool):
     full = load_config(config, user)
     cfg = _cropped(config, [], RENDER_QUICK_CROP, user) if quick else full
     return config, cfg, full
-
-
-def _cell_noise(photo, mask) -> dict:
-    """Per-cell noise of a render over ``mask``: relative (median variance) and absolute (mean)."""
-    mean = float(np.mean(photo.perceived[mask]))
-    return {"mean": mean, "noise_rel": math.sqrt(float(np.median(photo.variance[mask]))) / mean,
-            "noise": math.sqrt(float(np.mean(photo.variance[mask])))}
-
-
-def _power_fit(samples, noise) -> tuple[float, float]:
-    """Least-squares fit noise = c / samples^e in log-log; returns (c, e)."""
-    slope, intercept = np.polyfit(np.log(samples), np.log(noise), 1)
-    return float(math.exp(intercept)), float(-slope)
-
-
-def samples_for_noise(samples, noise, aim: float) -> tuple[float, bool]:
-    """Samples at which ``noise`` reaches ``aim``: log-log interpolation between the measured points
-    (sorted by samples, noise falling), else the power-law fit; returns (samples, extrapolated)."""
-    s, n = np.log(np.asarray(samples, float)), np.log(np.asarray(noise, float))
-    if n.min() <= math.log(aim) <= n.max():
-        for i in range(len(s) - 1):
-            if (n[i] - math.log(aim)) * (n[i + 1] - math.log(aim)) <= 0 and n[i] != n[i + 1]:
-                t = (math.log(aim) - n[i]) / (n[i + 1] - n[i])
-                return float(math.exp(s[i] + t * (s[i + 1] - s[i]))), False
-    c, e = _power_fit(samples, noise)
-    return float((c / aim) ** (1 / e)), True
-
-
-def _seconds_fit(samples, seconds) -> tuple[float, float]:
-    """seconds = a + b samples (least squares, a >= 0)."""
-    b, a = np.polyfit(np.asarray(samples, float), np.asarray(seconds, float), 1)
-    return max(float(a), 0.0), float(b)
 
 
 @dataclass
@@ -382,7 +213,7 @@ def _estimator_phase(bench: _RenderBench, pattern, plan: dict, ref, seed: int) -
             for which, image in (("white", white), ("prefiltered", pattern)):
                 bench.bar.set_description(f"bench render: {estimator} {which} {samples}")
                 photo = bench.render(estimator, bench.cfg, image, samples, seed + 1 + i)
-                stats = _cell_noise(photo, mask)
+                stats = cell_noise(photo, mask)
                 rms = math.sqrt(float(np.mean((photo.perceived[mask] - ref.perceived[mask]) ** 2)))
                 rays = photo.spp * bench.film_px_per_cell ** 2 if estimator == "film" else photo.spp
                 row = {"kind": "estimator", "name": estimator, "pattern": which, "pinholes": bench.pinholes,
@@ -407,7 +238,7 @@ def _model_phase(bench: _RenderBench, pattern, ref) -> list[dict]:
             model = cfg.replace("mask", pinhole_size_mm=size).replace("spacer", index=index)
             runs = []
             for _ in range(3):
-                predicted, seconds = _timed(partial(_predict, model, pattern))
+                predicted, seconds = timed(partial(_predict, model, pattern))
                 runs.append(seconds)
             rms = math.sqrt(float(np.mean((predicted.astype(np.float64)[mask] - ref.perceived[mask]) ** 2)))
             row = {"kind": "model", "name": f"{size_name} pinhole, {medium}", "pattern": "prefiltered",
@@ -431,8 +262,8 @@ def _aim_phase(bench: _RenderBench, full: DisplayConfig, sweeps: dict, quick: bo
         white_rows = sweeps[(estimator, "white")]
         s = [r["samples"] for r in white_rows]
         n = [r["noise_rel"] for r in white_rows]
-        c, e = _power_fit(s, n)
-        a, b = _seconds_fit(s, [r["seconds"] for r in white_rows])
+        c, e = power_fit(s, n)
+        a, b = seconds_fit(s, [r["seconds"] for r in white_rows])
         fits[estimator] = {"noise_c": c, "noise_exponent": e, "seconds_a": a, "seconds_per_sample": b,
                            "noise_sqrt_samples": [x * math.sqrt(y) for x, y in zip(n, s)]}
         needed, extrapolated = samples_for_noise(s, n, NOISE_AIM)
@@ -458,7 +289,7 @@ def _full_size_probe(bench: _RenderBench, full: DisplayConfig, estimator: str, n
     photo = bench.render(estimator, full, np.ones((full.panel.height_px, full.panel.width_px), np.float32),
                          probe, seed + 100)
     bench.bar.update()
-    stats = _cell_noise(photo, judged_cells(LightFieldProjection(full)))
+    stats = cell_noise(photo, judged_cells(LightFieldProjection(full)))
     scale = needed / photo.spp if photo.spp < needed else 1.0
     bench.rows.append({"kind": "full_size", "name": estimator, "pattern": "white",
                        "pinholes": f"{full.lightfield_width}x{full.lightfield_height}", "samples": photo.spp,
@@ -523,13 +354,18 @@ def format_render_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _predict(cfg, pattern):
+    """The analytic perceived image of ``pattern``, operator build included (what a model costs)."""
+    return LightFieldProjection(cfg).apply(pattern)
+
+
 def write_bench_render(out, result: dict) -> list:
     """Write :data:`RENDER_OUTPUTS` into ``out`` (the CLI's staged folder)."""
     import csv
     import json
     from pathlib import Path
 
-    from vcsim.figures.common import plt
+    from vcsim.reports.plotting import plt
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -592,125 +428,3 @@ def write_bench_render(out, result: dict) -> list:
             writer.writerow(["" if r[c] is None else r[c] for c in RENDER_CSV_COLUMNS])
     (out / "bench_render.json").write_text(json.dumps(result, indent=2) + "\n")
     return [out / name for name in RENDER_OUTPUTS]
-
-
-# ---- bench eye: each eye model's cost and accuracy ------------------------------------------
-#
-# For the thin lens, a Zernike eye with higher-order aberrations and the schematic (Navarro) eye,
-# on the same display: the analytic operator's build and the Eq. 7.4 solve (medians, full size);
-# on a crop, each render estimator's relative noise on a white pattern at three sample counts,
-# fitted to the rays per cell (and seconds) that reach 1 %; and the analytic (for the schematic
-# eye: reduced, isoplanatic) model's error against a high-sample render through the exact eye.
-
-EYE_MODELS = {
-    "thin-lens": [],
-    "zernike": ["eye.model=zernike", "eye.zernike_um=[0, 0, 0, 0, 0, 0, 0, 0.3, 0, 0, 0, 0, 0.2]"],
-    "schematic": ["eye.model=schematic"],
-}
-EYE_PLAN = {"holes": (64, 256, 1024), "film": (16, 64, 256), "reference": 8192}
-EYE_CROP = (40, 32)
-EYE_NOISE_AIM = 0.01
-EYE_CSV_COLUMNS = ("model", "build_s", "solve_s", "estimator", "samples_for_1pct", "seconds_for_1pct",
-                   "samples_extrapolated", "rms_vs_exact_render", "noise_floor", "bias")
-EYE_OUTPUTS = ("bench_eye.png", "bench_eye.csv", "bench_eye.json")
-
-
-def bench_eye(config: str = "ipod-touch4", overrides=(), *, repeats: int = 3, seed: int = 0,
-              variant: str | None = None, progress: bool = True) -> dict:
-    """Build and solve time per eye model, rays per cell for 1 % noise per estimator, model error.
-
-    Returns {"rows": [...], "models": {...}, ...}; rows have :data:`EYE_CSV_COLUMNS`.
-    """
-    from vcsim.render import render_perceived
-    from vcsim.solvers import solve
-    from vcsim.util.progress import progress_bar
-    bar = progress_bar(len(EYE_MODELS) * 9, "bench eye", enabled=progress)
-    rows, models = [], {}
-    for name, sets in EYE_MODELS.items():
-        full = load_config(config, list(overrides) + sets)
-        target = colour_target(full, make_target("camera", full.lightfield_width, full.lightfield_height))
-        build = _median_time(partial(projection_for, full), repeats)
-        P = projection_for(full)                  # per colour channel for a chromatic eye
-        solve_s = statistics.median(solve(P, target).seconds for _ in range(repeats))
-        bar.update()
-        crop = full.cropped(*EYE_CROP)
-        Pc = projection_for(crop)
-        mask = judged_cells(Pc)
-        pattern = solve(Pc, colour_target(crop, make_target("camera", *EYE_CROP))).pattern.astype(np.float32)
-        white = np.ones(Pc.pattern_shape, np.float32)
-        exact = render_perceived(crop, pattern, samples=EYE_PLAN["reference"], seed=seed, variant=variant,
-                                 progress=False)
-        bar.update()
-        predicted = Pc.apply(pattern).astype(np.float64)
-        rms = math.sqrt(float(np.mean((exact.perceived[mask] - predicted[mask]) ** 2)))
-        floor = math.sqrt(float(np.mean(exact.variance[mask])))
-        models[name] = {"overrides": sets, "build_s": build, "solve_s": solve_s, "rms_vs_exact_render": rms,
-                        "noise_floor": floor, "bias": math.sqrt(max(rms * rms - floor * floor, 0.0)),
-                        "estimators": {}}
-        for estimator in ("holes", "film"):
-            points = []
-            for i, samples in enumerate(EYE_PLAN[estimator]):
-                photo = render_perceived(crop, white, estimator=estimator, samples=samples, seed=seed + 1 + i,
-                                         variant=variant, progress=False)
-                points.append((photo.spp, _cell_noise(photo, mask)["noise_rel"], photo.seconds))
-                bar.update()
-            s, n, t = (list(v) for v in zip(*points))
-            needed, extrapolated = samples_for_noise(s, n, EYE_NOISE_AIM)
-            a, b = _seconds_fit(s, t)
-            models[name]["estimators"][estimator] = {"samples": s, "noise_rel": n, "seconds": t,
-                                                     "samples_for_1pct": needed, "seconds_for_1pct": a + b * needed,
-                                                     "samples_extrapolated": extrapolated}
-            m = models[name]
-            rows.append({"model": name, "build_s": m["build_s"], "solve_s": m["solve_s"], "estimator": estimator,
-                         "samples_for_1pct": needed, "seconds_for_1pct": a + b * needed,
-                         "samples_extrapolated": extrapolated, "rms_vs_exact_render": rms, "noise_floor": floor,
-                         "bias": m["bias"]})
-    bar.close()
-    return {"config": config, "overrides": list(overrides), "crop_pinholes": list(EYE_CROP),
-            "reference_rays_per_cell": EYE_PLAN["reference"], "noise_aim": EYE_NOISE_AIM,
-            "note": "build/solve at full size (median of repeats); noise, samples for 1 % and the model error on the "
-                    "crop; the schematic eye's analytic model is its reduced (isoplanatic) on-axis wavefront, the "
-                    "render traces the exact eye",
-            "rows": rows, "models": models}
-
-
-def format_eye_table(result: dict) -> str:
-    head = (f"{'model':<11}{'build s':>9}{'solve s':>9}{'estimator':>10}{'samples 1%':>12}{'s for 1%':>10}"
-            f"{'RMS vs render':>15}{'noise floor':>13}{'bias':>9}")
-    lines = [head, "-" * len(head)]
-    for r in result["rows"]:
-        lines.append(f"{r['model']:<11}{r['build_s']:>9.3f}{r['solve_s']:>9.3f}{r['estimator']:>10}"
-                     f"{r['samples_for_1pct']:>12.0f}{r['seconds_for_1pct']:>10.2f}{r['rms_vs_exact_render']:>15.4f}"
-                     f"{r['noise_floor']:>13.4f}{r['bias']:>9.4f}")
-    return "\n".join(lines)
-
-
-def write_bench_eye(out, result: dict) -> None:
-    """Write :data:`EYE_OUTPUTS` into ``out``: the speed-vs-accuracy chart, CSV and JSON."""
-    import csv
-    from pathlib import Path
-
-    from vcsim.figures.common import plt
-    from vcsim.util.outputs import json_text
-    out = Path(out)
-    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.6))
-    for name, m in result["models"].items():
-        left.plot([m["build_s"] + m["solve_s"]], [max(m["bias"], 1e-5)], "o", ms=9, label=name)
-        for estimator, style in (("holes", "-o"), ("film", "--s")):
-            e = m["estimators"][estimator]
-            right.plot(e["samples"], e["noise_rel"], style, label=f"{name}, {estimator}")
-    left.set(xscale="log", yscale="log", xlabel="analytic model: build + solve, full size (s)",
-             ylabel="model error vs exact-eye render (bias, white = 1)", title="speed vs accuracy per eye model")
-    left.legend(fontsize=8)
-    right.axhline(EYE_NOISE_AIM, color="k", ls=":", lw=0.8)
-    right.set(xscale="log", yscale="log", xlabel="samples (rays per cell / spp)", ylabel="relative noise (white)",
-              title="render noise per estimator and eye")
-    right.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "bench_eye.png", dpi=110)
-    plt.close(fig)
-    with (out / "bench_eye.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=EYE_CSV_COLUMNS)
-        writer.writeheader()
-        writer.writerows(result["rows"])
-    (out / "bench_eye.json").write_text(json_text(result) + "\n")

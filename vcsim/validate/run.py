@@ -33,7 +33,7 @@ variance estimated from the render's P independent passes (so z is Student-t wit
 of freedom), Sidak-corrected over the interior cells. ``convergence`` replays the passes
 (accumulating 1, 2, 4, ... of them) to show agreement and noise floor against the samples.
 :func:`write_validation` writes the images, ``metrics.json``, ``report.html``
-(:mod:`vcsim.validation_report`) and, on request, a JUnit XML file (:mod:`vcsim.junit`).
+(:mod:`vcsim.validate.report`) and, on request, a JUnit XML file (:mod:`vcsim.validate.junit`).
 """
 
 from __future__ import annotations
@@ -41,13 +41,14 @@ from __future__ import annotations
 import math
 import subprocess
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from vcsim import __version__
-from vcsim.config import DisplayConfig
+from vcsim.config import DisplayConfig, wave_model_refusal
 from vcsim.errors import VcsimError
+from vcsim.hardware import Hardware, build_hardware
 from vcsim.images import metrics
 from vcsim.images.io import write_exr, write_png
 from vcsim.images.patterns import colour_target, uncorrected_pattern
@@ -57,19 +58,10 @@ from vcsim.projection import judged_cells, projection_for
 from vcsim.render import DEFAULT_SAMPLES, check_render, render_perceived
 from vcsim.render.scene import exposure
 from vcsim.solvers import solve
-from vcsim.solvers.methods import with_diffraction
 from vcsim.util.outputs import json_text
+from vcsim.version import __version__
 
 CASES = ("conventional", "uncorrected", "prefiltered")
-CONVENTIONAL_GAP_MM = 1e-3   # 1 um, the smallest gap a config holds: it shifts a landing point by < 0.2 um
-
-
-def conventional_config(cfg: DisplayConfig) -> DisplayConfig:
-    """The same panel and eye without a mask: fully open holes and a vanishing (1 um) air gap."""
-    return (cfg.replace("mask", pinhole_size_mm=cfg.pinhole_pitch_mm, pinhole_shape="square")
-               .replace("spacer", gap_mm=CONVENTIONAL_GAP_MM, index=1.0))
-
-
 # Independent passes per render: the per-cell variance is estimated from them, so z is Student t
 # with PASSES - 1 degrees of freedom; 16 keeps the Sidak threshold near 8 (8 passes: ~17, a test
 # without power) while each pass keeps an 8 x 8 stratified pupil at 1024 rays per cell.
@@ -177,27 +169,27 @@ def git_commit(folder: Path | None = None) -> dict | None:
         return None
 
 
-def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConfig | None = None,
-                   estimator: str = "holes", samples: int | None = None, seed: int = 0, bias: float = 0.0,
-                   variant: str | None = None, film_px_per_cell: int = 3, progress: bool = True,
-                   passes: int = PASSES) -> dict:
+def run_validation(source, target: np.ndarray, *, model=None, estimator: str = "holes", samples: int | None = None,
+                   seed: int = 0, bias: float = 0.0, variant: str | None = None, film_px_per_cell: int = 3,
+                   progress: bool = True, passes: int = PASSES) -> dict:
     """Solve, render the three cases, predict them; return images and metrics (see module doc).
 
-    ``cfg`` is the hardware that is rendered; ``model`` (default: the same) is what the analytic
+    ``source`` is the hardware that is rendered; ``model`` (default: the same) is what the analytic
     side believes, for the solve and the predictions: e.g. the seed's air-gap model of an
     acrylic spacer. ``samples`` (default :data:`DEFAULT_SAMPLES` of the estimator) are split
-    over ``passes`` independent passes. Every case also gets its photograph (``*_photo``: the film estimator's film,
-    or with hole sampling the display area's photograph binned from the same rays), its per-cell
-    z map (``*_z``, NaN outside the judged cells) and FLIP error map against the reference
-    (``*_flip``).
+    over ``passes`` independent passes. Every case also gets its photograph (``*_photo``: the film
+    estimator's film, or with hole sampling the display area's photograph binned from the same
+    rays), its per-cell z map (``*_z``, NaN outside the judged cells) and FLIP error map against
+    the reference (``*_flip``). The run goes in phases -- solve, render, judge -- and
+    :func:`write_validation` writes it.
 
     Parameters
     ----------
-    cfg : DisplayConfig
-        The rendered hardware and eye.
+    source : Hardware or DisplayConfig
+        The rendered hardware and eye (:func:`vcsim.hardware.build_hardware`).
     target : (h, w[, 3]) array
         Light-field-resolution target, linear radiance in [0, 1].
-    model : DisplayConfig, optional
+    model : Hardware or DisplayConfig, optional
         What the analytic side believes (same panel and light-field grid).
     estimator, samples, passes, seed, variant, film_px_per_cell : the render (hole sampling or film).
     bias : float
@@ -215,83 +207,137 @@ def run_validation(cfg: DisplayConfig, target: np.ndarray, *, model: DisplayConf
     Huang, thesis Eq. 7.4 (the solve), ch. 7 (the prototype the renders model).
     """
     started = time.perf_counter()
-    check_render(cfg, estimator=estimator, samples=samples, passes=passes, film_px_per_cell=film_px_per_cell,
-                 holes_film=True)                      # refused now, not after the solve
-    samples = DEFAULT_SAMPLES[estimator] if samples is None else samples
-    model = model or cfg
-    if (model.panel, model.lightfield_width, model.lightfield_height) != (cfg.panel, cfg.lightfield_width,
-                                                                           cfg.lightfield_height):
+    hardware = build_hardware(source)
+    believed = hardware if model is None else build_hardware(model)
+    check_render(hardware.cfg, estimator=estimator, samples=samples, passes=passes,
+                 film_px_per_cell=film_px_per_cell, holes_film=True)        # refused now, not after the solve
+    cfg, model_cfg = hardware.cfg, believed.cfg
+    if (model_cfg.panel, model_cfg.lightfield_width, model_cfg.lightfield_height) != (
+            cfg.panel, cfg.lightfield_width, cfg.lightfield_height):
         raise VcsimError("the model and the rendered hardware must share the panel and the light-field grid")
-    target = colour_target(model, target)
-    geometric = with_diffraction(model, "none")              # Mitsuba is geometric: so is the prediction
-    P, P_solve = projection_for(geometric), projection_for(model)
-    P_conv = projection_for(conventional_config(geometric))
-    waves = {False: projection_for(with_diffraction(model, "wave")),
-             True: projection_for(with_diffraction(conventional_config(geometric), "wave"))}
-    result = solve(P_solve, target, bias=bias, progress=progress)
+    target = colour_target(model_cfg, target)
+    # ---- solve: Eq. 7.4 with the model as given (a wave model solves a wave-aware pattern) ----
+    operators = Predictions.of(believed)
+    result = solve(operators.solve, target, bias=bias, progress=progress)
     shown = uncorrected_pattern(target, cfg.mask.pixels_per_pinhole)
-    cases = {"conventional": (shown, P_conv, True, target),
-             "uncorrected": (shown, P, False, target),
-             "prefiltered": (result.pattern, P, False, result.goal)}
-    mask = judged_cells(P)
-    wave_mask = mask & judged_cells(waves[False])
-    ppd = metrics.pixels_per_degree(cfg.pinhole_pitch_mm, cfg.eye.distance_mm)
+    cases = {"conventional": (shown, True, target), "uncorrected": (shown, False, target),
+             "prefiltered": (result.pattern, False, result.goal)}
+    # ---- render: the three photographs of the real hardware ----
+    samples = DEFAULT_SAMPLES[estimator] if samples is None else samples
+    photos = {name: render_perceived(hardware, pattern, estimator=estimator, samples=samples, passes=passes,
+                                     seed=seed * len(CASES) + offset, conventional=conventional,
+                                     film_px_per_cell=film_px_per_cell, variant=variant, progress=progress,
+                                     holes_film=True)
+              for offset, (name, (pattern, conventional, _)) in enumerate(cases.items())}
+    # ---- judge: each photograph against its prediction ----
     images, summary = {"target": target, "pattern": result.pattern}, {}
-    for offset, (name, (pattern, operator, conventional, reference)) in enumerate(cases.items()):
-        photo = render_perceived(cfg, pattern, estimator=estimator, samples=samples, passes=passes,
-                                 seed=seed * len(CASES) + offset, conventional=conventional,
-                                 film_px_per_cell=film_px_per_cell, variant=variant, progress=progress,
-                                 holes_film=True)
-        predicted = operator.apply(pattern).astype(np.float64)
-        wave = waves[conventional].apply(pattern).astype(np.float64)
-        rendered = photo.perceived
-        test = metrics.cell_z_test(rendered, predicted, photo.variance, mask, dof=photo.passes - 1,
-                                   exact_tolerance=EXACT_TOLERANCE)
-        tested = metrics.channel_mask(mask, test.z.shape) & ~np.isnan(test.z)
-        flip_rendered = metrics.flip_error_map(np.clip(rendered, 0, 1), reference, mask, ppd)
-        flip_predicted = metrics.flip_error_map(np.clip(predicted, 0, 1), reference, mask, ppd)
-        diffraction, wave_z = diffraction_gap(wave, predicted, reference, photo.variance, wave_mask, photo.passes - 1)
-        images.update({f"{name}_photo": photo.film, f"{name}_rendered": rendered, f"{name}_predicted": predicted,
-                       f"{name}_variance": photo.variance, f"{name}_z": test.z, f"{name}_flip": flip_rendered,
-                       f"{name}_wave": wave, f"{name}_wave_z": wave_z})
-        mse = float(np.mean((rendered[mask] - predicted[mask]) ** 2))
-        noise = float(np.mean(photo.variance[mask]))
-        summary[name] = {
-            "rendered": {**metrics.report(rendered, reference, mask), **_contrasts(rendered, mask),
-                         "flip_error": float(np.nanmean(flip_rendered))},
-            "predicted": {**metrics.report(predicted, reference, mask), **_contrasts(predicted, mask),
-                          "flip_error": float(np.nanmean(flip_predicted))},
-            "reference": {"contrast": metrics.michelson_contrast(reference, mask), **_contrasts(reference, mask)},
-            "agreement_psnr_db": metrics.psnr_db(rendered, predicted, mask),
-            "noise_floor_psnr_db": metrics.noise_floor_psnr_db(photo.variance, mask),
-            "model_error_rms": math.sqrt(max(0.0, mse - noise)),
-            "z_test": {**test.summary(), "sidak_level": test.level, "z_threshold": test.z_threshold,
-                       "dof": test.dof, "untested": test.untested, "max_abs_z": float(np.max(np.abs(test.z[tested]))),
-                       "z_std": float(np.std(test.z[tested]))},
-            "z_histogram": z_histogram(test.z, tested),
-            "convergence": convergence(photo.pass_estimates, predicted, mask, photo.spp // photo.passes),
-            "photo": {"source": "film" if estimator == "film" else "hole sampling",
-                      "shape": list(photo.film.shape), "exposure": exposure(cfg, conventional)},
-            "field": metrics.field_agreement(rendered, predicted, photo.variance, mask),
-            "diffraction": diffraction,
-            "render_seconds": photo.seconds,
-        }
-    summary.update({"cases": list(CASES), "config": cfg.name, "model": model.to_dict(), "hardware": cfg.to_dict(),
-                    "estimator": estimator,
-                    ("rays_per_cell" if estimator == "holes" else "spp"): photo.spp, "passes": photo.passes,
-                    "seed": seed, "bias": bias, "variant": photo.variant, "judged_cells": int(mask.sum()),
-                    "flip_ppd": ppd, "band_edges_cycles_per_cell": list(metrics.OCTAVE_EDGES),
-                    "band_edges_cycles_per_degree": [f * ppd for f in metrics.OCTAVE_EDGES],
-                    "solve": {"iterations": result.iterations, "seconds": result.seconds},
-                    "geometry": geometry_report(cfg), "flags": regime_flags(cfg),
-                    "model_geometry": geometry_report(model) if model.to_dict() != cfg.to_dict() else None,
-                    "versions": software_versions(), "seconds": time.perf_counter() - started})
+    for name, (pattern, conventional, reference) in cases.items():
+        images_, summary[name] = judge_case(name, photos[name], pattern, reference, operators, conventional,
+                                            hardware, estimator)
+        images.update(images_)
+    photo = photos["prefiltered"]
+    summary.update(_provenance(hardware, believed, operators, photo, estimator, seed, bias, result))
+    summary["seconds"] = time.perf_counter() - started
+    return {"images": images, "metrics": summary, "judged": operators.judged}
+
+
+@dataclass
+class Predictions:
+    """The analytic side of a validation, built once from the believed hardware: the solve's
+    operator (the model as given), the geometric predictions of the light-field and the
+    conventional display (Mitsuba is geometric, and so is what it is checked against), their wave
+    counterparts (None where the wave model does not apply, ``wave_refused`` saying why), and the
+    judged cells."""
+
+    solve: object
+    lightfield: object
+    conventional: object
+    waves: dict | None
+    wave_refused: str | None
+    judged: np.ndarray
+    wave_judged: np.ndarray | None
+
+    @classmethod
+    def of(cls, believed: Hardware) -> Predictions:
+        geometric = believed.with_optics("none")
+        lightfield = projection_for(geometric)
+        solving = lightfield if believed is geometric else projection_for(believed)
+        refused = wave_model_refusal(believed.cfg)
+        waves = None if refused else {
+            False: solving if believed.optics == "wave" else projection_for(believed.with_optics("wave")),
+            True: projection_for(geometric.conventional().with_optics("wave"))}
+        judged = judged_cells(lightfield)
+        return cls(solving, lightfield, projection_for(geometric.conventional()), waves, refused, judged,
+                   None if waves is None else judged & judged_cells(waves[False]))
+
+
+def judge_case(name: str, photo, pattern: np.ndarray, reference: np.ndarray, operators: Predictions,
+               conventional: bool, hardware: Hardware, estimator: str) -> tuple[dict, dict]:
+    """One case's images and metrics: the photograph's perceived image against the prediction
+    (per-cell Z-test, agreement, noise floor, contrasts, FLIP, convergence, across the field) and,
+    where the wave model applies, the wave prediction's difference from the geometric one."""
+    cfg, mask = hardware.cfg, operators.judged
+    ppd = metrics.pixels_per_degree(cfg.pinhole_pitch_mm, cfg.eye.distance_mm)
+    predicted = (operators.conventional if conventional else operators.lightfield).apply(pattern).astype(np.float64)
+    rendered = photo.perceived
+    test = metrics.cell_z_test(rendered, predicted, photo.variance, mask, dof=photo.passes - 1,
+                               exact_tolerance=EXACT_TOLERANCE)
+    tested = metrics.channel_mask(mask, test.z.shape) & ~np.isnan(test.z)
+    flip_rendered = metrics.flip_error_map(np.clip(rendered, 0, 1), reference, mask, ppd)
+    flip_predicted = metrics.flip_error_map(np.clip(predicted, 0, 1), reference, mask, ppd)
+    images = {f"{name}_photo": photo.film, f"{name}_rendered": rendered, f"{name}_predicted": predicted,
+              f"{name}_variance": photo.variance, f"{name}_z": test.z, f"{name}_flip": flip_rendered}
+    mse = float(np.mean((rendered[mask] - predicted[mask]) ** 2))
+    noise = float(np.mean(photo.variance[mask]))
+    out = {
+        "rendered": {**metrics.report(rendered, reference, mask), **_contrasts(rendered, mask),
+                     "flip_error": float(np.nanmean(flip_rendered))},
+        "predicted": {**metrics.report(predicted, reference, mask), **_contrasts(predicted, mask),
+                      "flip_error": float(np.nanmean(flip_predicted))},
+        "reference": {"contrast": metrics.michelson_contrast(reference, mask), **_contrasts(reference, mask)},
+        "agreement_psnr_db": metrics.psnr_db(rendered, predicted, mask),
+        "noise_floor_psnr_db": metrics.noise_floor_psnr_db(photo.variance, mask),
+        "model_error_rms": math.sqrt(max(0.0, mse - noise)),
+        "z_test": {**test.summary(), "sidak_level": test.level, "z_threshold": test.z_threshold,
+                   "dof": test.dof, "untested": test.untested, "max_abs_z": float(np.max(np.abs(test.z[tested]))),
+                   "z_std": float(np.std(test.z[tested]))},
+        "z_histogram": z_histogram(test.z, tested),
+        "convergence": convergence(photo.pass_estimates, predicted, mask, photo.spp // photo.passes),
+        "photo": {"source": "film" if estimator == "film" else "hole sampling",
+                  "shape": list(photo.film.shape), "exposure": exposure(cfg, conventional)},
+        "field": metrics.field_agreement(rendered, predicted, photo.variance, mask),
+        "render_seconds": photo.seconds,
+    }
+    if operators.waves is not None:
+        wave = operators.waves[conventional].apply(pattern).astype(np.float64)
+        out["diffraction"], wave_z = diffraction_gap(wave, predicted, reference, photo.variance,
+                                                     operators.wave_judged, photo.passes - 1)
+        images.update({f"{name}_wave": wave, f"{name}_wave_z": wave_z})
+    return images, out
+
+
+def _provenance(hardware: Hardware, believed: Hardware, operators: Predictions, photo, estimator: str, seed: int,
+                bias: float, result) -> dict:
+    """What a run was: the configs, the render's settings, the solve, the geometry, the versions."""
+    cfg, model = hardware.cfg, believed.cfg
+    ppd = metrics.pixels_per_degree(cfg.pinhole_pitch_mm, cfg.eye.distance_mm)
+    out = {"cases": list(CASES), "config": cfg.name, "model": model.to_dict(), "hardware": cfg.to_dict(),
+           "estimator": estimator, ("rays_per_cell" if estimator == "holes" else "spp"): photo.spp,
+           "passes": photo.passes, "seed": seed, "bias": bias, "variant": photo.variant,
+           "judged_cells": int(operators.judged.sum()), "flip_ppd": ppd,
+           "band_edges_cycles_per_cell": list(metrics.OCTAVE_EDGES),
+           "band_edges_cycles_per_degree": [f * ppd for f in metrics.OCTAVE_EDGES],
+           "solve": {"iterations": result.iterations, "seconds": result.seconds},
+           "geometry": geometry_report(cfg), "flags": regime_flags(cfg)}
+    if operators.wave_refused:
+        out["diffraction_not_modelled"] = operators.wave_refused
+    if model.to_dict() != cfg.to_dict():
+        out["model_geometry"] = geometry_report(model)
+    out["versions"] = software_versions()
     commit = git_commit()
     if commit is not None:
-        summary["git"] = commit
-    if summary["model_geometry"] is None:
-        del summary["model_geometry"]
-    return {"images": images, "metrics": summary, "judged": mask}
+        out["git"] = commit
+    return out
 
 
 def write_validation(folder: Path, cfg: DisplayConfig, run: dict) -> dict:
@@ -303,7 +349,7 @@ def write_validation(folder: Path, cfg: DisplayConfig, run: dict) -> dict:
     photographs (scaled by 1 / exposure, so white is white); z, FLIP and variance maps are EXR
     only, and shown as charts in the report.
     """
-    from vcsim.validation_report import write_report
+    from vcsim.validate.report import write_report
     started = time.perf_counter()
     folder = Path(folder)
     metrics_data = run["metrics"]
@@ -322,8 +368,8 @@ def write_validation(folder: Path, cfg: DisplayConfig, run: dict) -> dict:
 
 def write_validation_junit(path: Path, cfg: DisplayConfig, metrics_data: dict) -> None:
     """JUnit XML of a validation run at ``path``: one test case per validated image
-    (:func:`vcsim.junit.validation_cases`)."""
-    from vcsim.junit import validation_cases, write_junit
+    (:func:`vcsim.validate.junit.validation_cases`)."""
+    from vcsim.validate.junit import validation_cases, write_junit
     write_junit(path, f"vcsim validate {cfg.name or 'display'}", validation_cases(metrics_data),
                 properties=_junit_properties(metrics_data))
 

@@ -99,14 +99,14 @@ def validation_cases(metrics: Mapping) -> list[JUnitCase]:
 
 
 def regression_cases(results: Mapping[str, Mapping], diagnostics: Path | str = "") -> list[JUnitCase]:
-    """One case per ``vcsim regress`` case from :func:`vcsim.regress.run_regression`'s results; a
+    """One case per ``vcsim regress`` case from :func:`vcsim.validate.regress.run_regression`'s results; a
     failing case names its diagnostics under the folder ``diagnostics``."""
     cases = []
     for name, r in results.items():
         details = _z_line(r) + (f"; diagnostics in {Path(diagnostics) / r['diagnostics']}" if "diagnostics" in r
                                 else "")
         message = "" if r["passed"] else f"image regression: {_z_line(r)}"
-        cases.append(JUnitCase(name, "vcsim.regress", bool(r["passed"]), float(r.get("seconds", 0.0)),
+        cases.append(JUnitCase(name, "vcsim.validate.regress", bool(r["passed"]), float(r.get("seconds", 0.0)),
                                message, details))
     return cases
 

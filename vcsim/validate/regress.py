@@ -212,9 +212,9 @@ def run_regression(refs: Path = DEFAULT_REFS, out: Path | None = None, seed: int
 
 
 def write_regression_junit(path: Path, results: dict, *, seed: int, refs: Path, diagnostics: Path) -> None:
-    """JUnit XML of a regression run at ``path``: one test case per case (:func:`vcsim.junit.regression_cases`;
+    """JUnit XML of a regression run at ``path``: one test case per case (:func:`vcsim.validate.junit.regression_cases`;
     failing cases name their files under the folder ``diagnostics``)."""
-    from vcsim.junit import regression_cases, write_junit
+    from vcsim.validate.junit import regression_cases, write_junit
     write_junit(path, "vcsim regress", regression_cases(results, diagnostics),
                 properties={"seed": seed, "refs": refs})
 
@@ -258,3 +258,25 @@ def prove(name: str, refs: Path = DEFAULT_REFS, seeds: int = 20, variant: str | 
             "calm_worst_failing_fraction": max(c.failing_fraction for c in calm),
             "calm_max_abs_global_z": max(abs(c.global_z) for c in calm),
             "mask_shift": shifted.summary(), "exposure": {k: v.summary() for k, v in exposure.items()}}
+
+
+def format_results(results: dict, diagnostics: Path) -> str:
+    """``vcsim regress``'s table: per case the verdict, failing cells, global z and seconds."""
+    lines = [f"{'case':<28}{'result':>8}{'failing cells':>15}{'global z':>10}{'s':>7}"]
+    for name, r in results.items():
+        lines.append(f"{name:<28}{'pass' if r['passed'] else 'FAIL':>8}{r['failing_fraction']:>15.4f}"
+                     f"{r['global_z']:>10.2f}{r['seconds']:>7.1f}"
+                     + (f"  -> {Path(diagnostics) / r['diagnostics']}/" if "diagnostics" in r else ""))
+    return "\n".join(lines)
+
+
+def format_proofs(proofs: dict) -> str:
+    """``vcsim regress --prove``'s table: per case :func:`prove`'s calm and power."""
+    lines = [f"{'case':<28}{'calm (seeds pass)':>18}{'worst failing':>14}{'max |z|':>9}"
+             f"{'shift: failing / z':>20}{'+1% z':>8}{'-1% z':>8}  verdict"]
+    for name, r in proofs.items():
+        s, e = r["mask_shift"], r["exposure"]
+        lines.append(f"{name:<28}{r['calm_passed']:>11}/{r['seeds']:<6}{r['calm_worst_failing_fraction']:>14.4f}"
+                     f"{r['calm_max_abs_global_z']:>9.2f}{s['failing_fraction']:>12.3f} / {s['global_z']:<5.1f}"
+                     f"{e['+1%']['global_z']:>8.1f}{e['-1%']['global_z']:>8.1f}  {r['verdict']}")
+    return "\n".join(lines)

@@ -1,0 +1,142 @@
+"""The hardware a configuration describes, built once per run and passed on.
+
+A configuration (:mod:`vcsim.config`) is data; a :class:`Hardware` holds what is built from it:
+the panel, mask and spacer (as the configuration gives them), the eye -- one
+:class:`vcsim.eyes.Eye`, at the light's wavelength -- and, for an eye other than the thin lens,
+its reduced form for the analytic operator (:func:`vcsim.eyes.reduced.reduced_eye`), and the
+optics model of the mask. The projection, the renderer and its sensors, the reports and the
+figures take one. A variant is asked of it, never rebuilt from a configuration:
+
+* :meth:`Hardware.with_optics` -- the mask's other optics model (geometric or wave), the same eye;
+* :meth:`Hardware.conventional` -- the same eye before a plain screen (no mask, no spacer);
+* :meth:`Hardware.channels` -- the eye at each colour primary's wavelength (a chromatic eye).
+
+The wavelength is the light's (:attr:`Hardware.wavelength_nm`; a configuration states it as
+``eye.wavelength_nm``): the eye is built at it, and the mask's diffraction reads it here.
+
+Usage::
+
+    hw = build_hardware("ipod-touch4")          # a preset, a TOML path or a DisplayConfig
+    P = LightFieldProjection(hw)
+    photo = render_perceived(hw, pattern)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from vcsim.config import DisplayConfig, Mask, Optics, Spacer, channel_configs, load_config, wave_model_refusal
+from vcsim.errors import VcsimError
+from vcsim.eyes.base import Eye
+from vcsim.eyes.build import eye_model
+from vcsim.eyes.reduced import ReducedEye, reduced_eye
+
+CONVENTIONAL_GAP_MM = 1e-3   # 1 um, the smallest gap a config holds: it shifts a landing point by < 0.2 um
+
+
+@dataclass(frozen=True, eq=False)
+class Hardware:
+    """A display and the eye that looks at it, as objects (see the module doc).
+
+    ============= ==============================================================================
+    attribute     meaning
+    ============= ==============================================================================
+    cfg           the :class:`~vcsim.config.DisplayConfig` it was built from (panel, mask, spacer,
+                  the eye's description, the optics model): plain data
+    eye           the :class:`~vcsim.eyes.Eye` at :attr:`wavelength_nm`, built once
+    ============= ==============================================================================
+    """
+
+    cfg: DisplayConfig
+    eye: Eye
+    _variants: dict = field(default_factory=dict, repr=False)
+
+    # ---- what it is made of -------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self.cfg.name
+
+    @property
+    def panel(self):
+        return self.cfg.panel
+
+    @property
+    def mask(self) -> Mask:
+        return self.cfg.mask
+
+    @property
+    def spacer(self) -> Spacer:
+        return self.cfg.spacer
+
+    @property
+    def optics(self) -> str:
+        """The mask's optics model: ``"none"`` (geometric) or ``"wave"`` (the holes diffract)."""
+        return self.cfg.optics.diffraction
+
+    @property
+    def wavelength_nm(self) -> float:
+        """The light's wavelength (nm): the eye is built at it, the holes diffract at it."""
+        return self.cfg.eye.wavelength_nm
+
+    @property
+    def reduced(self) -> ReducedEye | None:
+        """The eye in the isoplanatic form the analytic operator integrates; None for the thin
+        lens, which it integrates as it is."""
+        return None if self.cfg.eye.model == "thin-lens" else reduced_eye(self.eye)
+
+    # ---- variants: asked of it, never rebuilt from a configuration ----------------------------
+    def _variant(self, key, make) -> Hardware:
+        if key not in self._variants:
+            self._variants[key] = make()
+        return self._variants[key]
+
+    def with_optics(self, diffraction: str) -> Hardware:
+        """The same hardware with the mask's ``diffraction`` = ``"none"`` or ``"wave"``: the same eye.
+        The wave model refuses a mask it cannot model (round holes, a hole of a few wavelengths)."""
+        if diffraction == self.optics:
+            return self
+        refusal = wave_model_refusal(self.cfg) if diffraction == "wave" else None
+        if refusal:
+            raise VcsimError(refusal)
+        return self._variant(("optics", diffraction), lambda: Hardware(
+            dataclasses.replace(self.cfg, optics=Optics(diffraction)), self.eye))
+
+    def conventional(self) -> Hardware:
+        """The same panel and eye without a mask: fully open holes and a vanishing (1 um) air gap, the
+        conventional display the seed compares with (:func:`conventional_config`)."""
+        return self._variant("conventional", lambda: Hardware(conventional_config(self.cfg), self.eye))
+
+    def channels(self) -> list[Hardware]:
+        """One hardware per colour channel (R, G, B), the eye at that primary's wavelength
+        (:func:`vcsim.config.channel_configs`); built once."""
+        return self._variant("channels", lambda: [build_hardware(c) for c in channel_configs(self.cfg)])
+
+
+def conventional_config(cfg: DisplayConfig) -> DisplayConfig:
+    """``cfg`` without a mask: fully open square holes and a vanishing (1 um) air gap, the rest as it is."""
+    return dataclasses.replace(
+        cfg, mask=dataclasses.replace(cfg.mask, pinhole_size_mm=cfg.pinhole_pitch_mm, pinhole_shape="square"),
+        spacer=Spacer(gap_mm=CONVENTIONAL_GAP_MM, index=1.0))
+
+
+def build_hardware(source, overrides=None) -> Hardware:
+    """The :class:`Hardware` of ``source``: a :class:`Hardware` (returned as it is), a
+    :class:`~vcsim.config.DisplayConfig`, or a preset name or TOML path (with ``--set``-style
+    ``overrides``, :func:`vcsim.config.load_config`).
+
+    Parameters
+    ----------
+    source : Hardware, DisplayConfig or str
+    overrides : list of str, optional
+        ``SECTION.KEY=VALUE`` overrides, for a preset or a path.
+
+    Returns
+    -------
+    Hardware
+        Its eye built once (:func:`vcsim.eyes.eye_model`).
+    """
+    if isinstance(source, Hardware):
+        return source
+    cfg = source if isinstance(source, DisplayConfig) else load_config(str(source), list(overrides or []))
+    return Hardware(cfg, eye_model(cfg.eye))

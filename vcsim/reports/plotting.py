@@ -1,0 +1,12 @@
+"""The one matplotlib set-up every chart of vcsim uses: the Agg back-end (files only, no screen).
+
+``from vcsim.reports.plotting import plt`` -- the validation report, the figures, the benches and
+the demo draw with this one ``pyplot``.
+"""
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+__all__ = ["plt"]
