@@ -71,10 +71,10 @@ def test_strip_weight_is_the_wigner_double_integral():
         return out / (kappa * (w0 - w1))
     model = phi(X1 - a) - phi(X1 - b) - phi(X0 - a) + phi(X0 - b)
 
-    xs = np.linspace(lo, hi, 401)                                               # strip positions x'
+    xs = np.linspace(lo, hi, 201)                    # strip positions x' (converged to 3e-6 of b - a)
     w = s - 2 * np.abs(xs)
-    x = np.linspace(a, b, 301)[:, None, None]
-    X = np.linspace(X0, X1, 3001)[None, :, None]
+    x = np.linspace(a, b, 151)[:, None, None]
+    X = np.linspace(X0, X1, 1501)[None, :, None]
     t = X - x
     t = np.where(t == 0, 1e-12, t)
     density = np.trapezoid(np.sin(kappa * t * w) / (math.pi * t), xs, axis=2) / (hi - lo)

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import small_config
+from contract_reference import small_config
 
 from vcsim.errors import VcsimError
 from vcsim.images.metrics import psnr_db

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import monte_carlo_perceived, small_config
+from contract_reference import monte_carlo_perceived, small_config
 
 from vcsim.images.patterns import uncorrected_pattern
 from vcsim.optics import refracted_offset

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import monte_carlo_perceived, small_config
+from contract_reference import monte_carlo_perceived, small_config
 
 from vcsim.eyes import ZernikeEye, eye_model
 from vcsim.eyes import zernike as zk

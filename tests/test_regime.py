@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import small_config
+from contract_reference import small_config
 
 from vcsim.cli import main
 from vcsim.config import load_config

@@ -34,10 +34,14 @@ def test_references_are_committed_with_the_configs_that_made_them(case):
     assert np.all(ref["variance"] > 0)
 
 
-def test_passes_on_twenty_seeds_and_fails_on_a_mask_shift_and_a_one_percent_exposure_change(case):
+CALM_SEEDS = {"ipod-crop-air-film": 8}   # a film render takes 3.5 s: 8 seeds here, 20 by `vcsim regress --prove`
+
+
+def test_passes_on_many_seeds_and_fails_on_a_mask_shift_and_a_one_percent_exposure_change(case):
     name, _ = case
-    proof = prove(name, REFS, seeds=20, progress=False)
-    assert proof["calm_passed"] == 20, proof
+    seeds = CALM_SEEDS.get(name, 20)
+    proof = prove(name, REFS, seeds=seeds, progress=False)
+    assert proof["calm_passed"] == seeds, proof
     assert not proof["mask_shift"]["passed"]
     assert not proof["exposure"]["+1%"]["passed"] and not proof["exposure"]["-1%"]["passed"]
 

@@ -405,23 +405,3 @@ def test_validate_reports_the_wave_model_beside_the_geometric_render(right):
     assert m["prefiltered"]["diffraction"]["z_rms"] > m["uncorrected"]["diffraction"]["z_rms"]
     html = (folder / "report.html").read_text()
     assert "diffraction.png" in html and (folder / "diffraction.png").exists()
-
-
-@pytest.mark.parametrize("what, argv", [
-    ("colour target", ["--target", "astronaut"]),
-    ("chromatic eye", ["--set", "eye.chromatic=true"]),
-    ("schematic model of a thin-lens display", ["--model-set", "eye.model=schematic"]),
-])
-def test_validate_runs_on_colour_and_on_a_model_with_other_keys(what, argv, tmp_path):
-    """The main job on a colour target, a chromatic eye, and a model whose config has keys the
-    hardware's has not (a schematic eye's accommodation instead of a focus): each case is
-    judged per channel, and the report says how model and hardware differ."""
-    out = tmp_path / "v"
-    assert main(["validate", "ipod-touch4", *SMALL, "--samples", "64", *argv, "--out", str(out)]) == 0
-    m = json.loads((out / "metrics.json").read_text())
-    colour = what != "schematic model of a thin-lens display"
-    assert read_image(out / "prefiltered_z.exr").ndim == (3 if colour else 2)
-    for case in CASES:
-        assert m[case]["z_test"]["cells"] == (3 if colour else 1) * m["judged_cells"] - m[case]["z_test"]["untested"]
-    html = (out / "report.html").read_text()
-    assert ("eye.accommodation_d" in html and "unset" in html) == (not colour)

@@ -108,9 +108,11 @@ class Hardware:
         return self._variant("conventional", lambda: Hardware(conventional_config(self.cfg), self.eye))
 
     def channels(self) -> list[Hardware]:
-        """One hardware per colour channel (R, G, B), the eye at that primary's wavelength
-        (:func:`vcsim.config.channel_configs`); built once."""
-        return self._variant("channels", lambda: [build_hardware(c) for c in channel_configs(self.cfg)])
+        """One hardware per colour channel (R, G, B): this eye at that primary's wavelength
+        (``eye.at_wavelength``; the channel's description, :func:`vcsim.config.channel_configs`,
+        says the same eye); built once."""
+        return self._variant("channels", lambda: [Hardware(c, eye_model(self.cfg.eye, c.eye.wavelength_nm))
+                                                  for c in channel_configs(self.cfg)])
 
 
 def conventional_config(cfg: DisplayConfig) -> DisplayConfig:
