@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from vcsim.config import Optics, load_config
+from vcsim.config import OpticsConfig, load_config
 from vcsim.errors import VcsimError
 from vcsim.hardware import Hardware, build_hardware
 from vcsim.optics.wave import _sinc2_potential_exact, sinc2_potential, strip_widths
@@ -28,7 +28,7 @@ def wave(cfg, nm: float | None = None):
     """``cfg``'s hardware with the wave model, its light at ``nm`` (any value: the eye, built at the
     config's own wavelength, is the same thin lens; only the holes' diffraction sees the light's)."""
     light = cfg.eye if nm is None else dataclasses.replace(cfg.eye, wavelength_nm=nm)
-    return Hardware(dataclasses.replace(cfg, optics=Optics("wave"), eye=light), build_hardware(cfg).eye)
+    return Hardware(dataclasses.replace(cfg, optics=OpticsConfig("wave"), eye=light), build_hardware(cfg).eye)
 
 
 def test_potential_table_matches_scipy_and_its_asymptote():
@@ -158,7 +158,7 @@ def test_odd_strips_are_refused():
 
 def test_geometric_default_is_untouched():
     cfg = load_config("ipod-touch4", CROP)
-    assert cfg.optics == Optics() and "optics" not in cfg.to_dict()
+    assert cfg.optics == OpticsConfig() and "optics" not in cfg.to_dict()
     assert LightFieldProjection(cfg).wave is None
     again = load_config("ipod-touch4", CROP + ["optics.diffraction=wave"])
     assert again.optics.diffraction == "wave" and again.to_dict()["optics"] == {"diffraction": "wave"}

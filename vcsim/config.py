@@ -27,13 +27,13 @@ from pathlib import Path
 import tomli_w
 
 from vcsim.errors import VcsimError, one_line
+from vcsim.eyes.build import MODELS as EYE_MODELS
 from vcsim.eyes.build import build_eye, eye_model, eye_spec
 from vcsim.eyes.navarro import accommodation_for_focus
 
 PRESETS = ("ipod-touch4", "tablet-300ppi", "ipod-touch4-camera")
 PINHOLE_SHAPES = ("square", "circle")
 SUBPIXEL_LAYOUTS = ("none", "rgb-stripes")
-EYE_MODELS = ("thin-lens", "zernike", "schematic")
 DIFFRACTION_MODELS = ("none", "wave")
 MAX_DIFFRACTION_ANGLE = 0.25   # lambda / s: beyond it (14 deg) a hole's spread is no longer paraxial
 FOCUS_KEYS = {"focus_mm", "prescription_d", "accommodation_d"}   # one of them says where the eye focuses
@@ -59,7 +59,7 @@ MAX_ZERNIKE_UM = 100.0     # no measured eye has a Zernike coefficient beyond 0.
 
 
 @dataclass(frozen=True)
-class Panel:
+class PanelConfig:
     """The emissive panel: ``width_px`` x ``height_px`` square pixels of pitch ``pitch_mm``.
 
     ``fill_factor`` is the emitting fraction of each pixel's area (a centred square).
@@ -79,7 +79,7 @@ class Panel:
 
 
 @dataclass(frozen=True)
-class Mask:
+class MaskConfig:
     """The pinhole mask: one pinhole over every ``pixels_per_pinhole`` x ``pixels_per_pinhole`` block."""
 
     pixels_per_pinhole: int
@@ -88,7 +88,7 @@ class Mask:
 
 
 @dataclass(frozen=True)
-class Spacer:
+class SpacerConfig:
     """The gap between mask and panel (``gap_mm``) and its refractive index (1.0 = air)."""
 
     gap_mm: float
@@ -96,7 +96,7 @@ class Spacer:
 
 
 @dataclass(frozen=True)
-class Eye:
+class EyeConfig:
     """The eye: pupil, distance, focus, lateral offset, and which optical model images it.
 
     ``pupil_mm`` is the entrance-pupil diameter and ``distance_mm`` the distance from the display
@@ -137,7 +137,7 @@ class Eye:
 
 
 @dataclass(frozen=True)
-class Optics:
+class OpticsConfig:
     """How light crosses the mask: ``diffraction`` = ``none`` (geometric optics, the default) or
     ``wave`` (each pinhole diffracts at the eye's wavelength, :mod:`vcsim.optics.wave`)."""
 
@@ -148,11 +148,11 @@ class Optics:
 class DisplayConfig:
     """A vision-correcting display and the eye that looks at it."""
 
-    panel: Panel
-    mask: Mask
-    spacer: Spacer
-    eye: Eye
-    optics: Optics = Optics()
+    panel: PanelConfig
+    mask: MaskConfig
+    spacer: SpacerConfig
+    eye: EyeConfig
+    optics: OpticsConfig = OpticsConfig()
     name: str = field(default="", compare=False)
 
     # ---- derived geometry -------------------------------------------------------------
@@ -204,7 +204,7 @@ class DisplayConfig:
         optional ``[optics]`` section is left out while it holds only its defaults.
         """
         data = {s: dataclasses.asdict(getattr(self, s)) for s in _SECTIONS}
-        if self.optics == Optics():
+        if self.optics == OpticsConfig():
             data.pop("optics")
         eye = data["eye"]
         if eye["model"] == "schematic" and eye["accommodation_d"] is not None:
@@ -227,7 +227,8 @@ class DisplayConfig:
         return tomli_w.dumps({**head, **data})
 
 
-_SECTIONS = {"panel": Panel, "mask": Mask, "spacer": Spacer, "eye": Eye, "optics": Optics}
+_SECTIONS = {"panel": PanelConfig, "mask": MaskConfig, "spacer": SpacerConfig, "eye": EyeConfig,
+             "optics": OpticsConfig}
 _OPTIONAL_SECTIONS = {"optics"}
 _INT_FIELDS = {"width_px", "height_px", "pixels_per_pinhole"}
 _STR_FIELDS = {"pinhole_shape", "subpixels", "model", "diffraction"}
@@ -503,7 +504,7 @@ def wave_model_refusal(cfg: DisplayConfig) -> str | None:
     """Why ``[optics] diffraction = "wave"`` cannot model ``cfg``'s mask (round holes, a hole of a few
     wavelengths), or None when it can."""
     try:
-        _validate_optics(dataclasses.replace(cfg, optics=Optics("wave")))
+        _validate_optics(dataclasses.replace(cfg, optics=OpticsConfig("wave")))
     except VcsimError as exc:
         return str(exc)
     return None

@@ -26,7 +26,15 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from vcsim.config import DisplayConfig, Mask, Optics, Spacer, channel_configs, load_config, wave_model_refusal
+from vcsim.config import (
+    DisplayConfig,
+    MaskConfig,
+    OpticsConfig,
+    SpacerConfig,
+    channel_configs,
+    load_config,
+    wave_model_refusal,
+)
 from vcsim.errors import VcsimError
 from vcsim.eyes.base import Eye
 from vcsim.eyes.build import eye_model
@@ -62,11 +70,11 @@ class Hardware:
         return self.cfg.panel
 
     @property
-    def mask(self) -> Mask:
+    def mask(self) -> MaskConfig:
         return self.cfg.mask
 
     @property
-    def spacer(self) -> Spacer:
+    def spacer(self) -> SpacerConfig:
         return self.cfg.spacer
 
     @property
@@ -100,7 +108,7 @@ class Hardware:
         if refusal:
             raise VcsimError(refusal)
         return self._variant(("optics", diffraction), lambda: Hardware(
-            dataclasses.replace(self.cfg, optics=Optics(diffraction)), self.eye))
+            dataclasses.replace(self.cfg, optics=OpticsConfig(diffraction)), self.eye))
 
     def conventional(self) -> Hardware:
         """The same panel and eye without a mask: fully open holes and a vanishing (1 um) air gap, the
@@ -119,7 +127,7 @@ def conventional_config(cfg: DisplayConfig) -> DisplayConfig:
     """``cfg`` without a mask: fully open square holes and a vanishing (1 um) air gap, the rest as it is."""
     return dataclasses.replace(
         cfg, mask=dataclasses.replace(cfg.mask, pinhole_size_mm=cfg.pinhole_pitch_mm, pinhole_shape="square"),
-        spacer=Spacer(gap_mm=CONVENTIONAL_GAP_MM, index=1.0))
+        spacer=SpacerConfig(gap_mm=CONVENTIONAL_GAP_MM, index=1.0))
 
 
 def build_hardware(source, overrides=None) -> Hardware:

@@ -16,13 +16,13 @@ timed ``repeats`` times and their medians are reported.
 
 from __future__ import annotations
 
-import math
 import statistics
 
 import numpy as np
 
 from vcsim.bench.common import timed
 from vcsim.config import load_config
+from vcsim.images.metrics import db_of_mse
 from vcsim.images.patterns import scaled_target
 from vcsim.images.targets import make_target
 from vcsim.projection import LightFieldProjection, judged_cells
@@ -59,7 +59,7 @@ def _bench_solve_size(cfg, target: str, repeats: int, progress: bool) -> list[di
     def row(pipeline, build_s, solve_s, result):
         mse = float(np.mean((P.apply(result.pattern) - goal) ** 2))
         return {"pinholes": n, "pipeline": pipeline, "build_s": build_s, "solve_s": solve_s,
-                "total_s": build_s + solve_s, "psnr_db": -10 * math.log10(mse),
+                "total_s": build_s + solve_s, "psnr_db": db_of_mse(mse),
                 "iterations": result.iterations}
 
     def fast_pipeline(name, **options):

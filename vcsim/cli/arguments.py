@@ -5,15 +5,12 @@ command's outputs (:class:`vcsim.util.outputs.Outputs`) against its inputs."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
 from vcsim.config import PRESETS, VISIBLE_NM, DisplayConfig, load_config
 from vcsim.errors import VcsimError
-from vcsim.util.outputs import Outputs
-
-REFS = Path("validation/refs")     # the regression references: never an output folder
+from vcsim.util.outputs import REFERENCES, Outputs
 
 
 class Parser(argparse.ArgumentParser):
@@ -67,7 +64,7 @@ def config_of(args) -> DisplayConfig:
 INPUT_OPTIONS = ("config", "configs", "pattern", "target", "texture_from")
 
 
-def outputs_of(args, protected=(REFS,)) -> Outputs:
+def outputs_of(args, protected=(REFERENCES,)) -> Outputs:
     """This command's outputs, checked against its inputs (never replaced) and the references."""
     inputs = []
     for name in INPUT_OPTIONS:

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 
 from vcsim.cli.arguments import (
-    REFS,
     add_config,
     add_force,
     add_passes,
@@ -25,7 +24,7 @@ from vcsim.cli.arguments import (
 )
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
-from vcsim.util.outputs import Outputs
+from vcsim.util.outputs import REFERENCES, Outputs
 
 
 def cmd_scene(args) -> None:
@@ -165,7 +164,7 @@ def parse_regress(sub) -> None:
     p = sub.add_parser("regress", help="CI image regression against validation/refs (Z-test, Sidak)")
     p.add_argument("cases", nargs="*", help="cases to run (default all)")
     p.add_argument("--update", action="store_true", help="re-render the references (slow: 64 renders per case)")
-    p.add_argument("--refs", default=str(REFS), help=f"reference folder (default {REFS})")
+    p.add_argument("--refs", default=str(REFERENCES), help=f"reference folder (default {REFERENCES})")
     p.add_argument("--out", default="regression-failures",
                    help="where failing cases' EXRs go (a new folder, or one vcsim wrote; nothing is deleted)")
     p.add_argument("--junit", metavar="FILE", help="also write JUnit XML (one test case per case) here")

@@ -56,7 +56,7 @@ def make_eye(model: str, **params) -> Eye:
 
 def eye_spec(section) -> tuple[str, dict]:
     """The model name and the parameters a configuration's ``[eye]`` section (a
-    :class:`vcsim.config.Eye`, or its TOML-shaped mapping) builds its eye from, at its own
+    :class:`vcsim.config.EyeConfig`, or its TOML-shaped mapping) builds its eye from, at its own
     wavelength; the section's other fields (offsets, a derived focus) do not change the eye."""
     get = section.get if isinstance(section, Mapping) else (lambda key, default=None: getattr(section, key, default))
     common = {"pupil_mm": get("pupil_mm"), "distance_mm": get("distance_mm")}
@@ -104,7 +104,7 @@ def _build(model: str, params: dict) -> Eye:
 
 
 def eye_model(eye, wavelength_nm: float | None = None) -> Eye:
-    """The :class:`vcsim.eyes.Eye` a configuration's ``[eye]`` section (:class:`vcsim.config.Eye`)
+    """The :class:`vcsim.eyes.Eye` a configuration's ``[eye]`` section (:class:`vcsim.config.EyeConfig`)
     describes, at ``wavelength_nm`` (default its own), built once (:func:`build_eye`).
 
     Every consumer (the projection, the Mitsuba sensors and hole sampler, the PSFs, ``vcsim eye``)

@@ -30,7 +30,19 @@ def linear_to_srgb(values):
 
 
 def read_image(path) -> np.ndarray:
-    """Read an EXR (linear) or PNG (sRGB-decoded) file as linear float64 (h, w) or (h, w, 3), alpha dropped."""
+    """Read an image file as linear radiance.
+
+    Parameters
+    ----------
+    path : str or Path
+        An OpenEXR file (linear) or a PNG (sRGB-decoded; grey + alpha reads as grey, RGBA as RGB,
+        1-bit as black and white).
+
+    Returns
+    -------
+    (h, w) or (h, w, 3) float64 array
+        One line of :class:`VcsimError` for a missing, unreadable or unsupported file.
+    """
     path = Path(path)
     if path.is_dir():
         raise VcsimError(f"{path} is a folder, not an image file (.exr or .png)")
@@ -90,10 +102,19 @@ def _unwritable(path: Path, exc: Exception) -> VcsimError:
 
 
 def write_exr(path, image) -> Path:
-    """Write a linear float image as a 32-bit float EXR (atomically: no half-written file), marked as
-    vcsim's (header attribute ``vcsim``, :mod:`vcsim.util.outputs`).
+    """Write a linear float image as a 32-bit float EXR, marked as vcsim's.
 
-    The caller claims ``path`` first (:class:`vcsim.util.outputs.Outputs`).
+    Parameters
+    ----------
+    path : str or Path
+        Written atomically (no half-written file); a command claims it first
+        (:class:`vcsim.util.outputs.Outputs`). The header attribute ``vcsim`` marks it.
+    image : (h, w) or (h, w, 3) array
+        Linear radiance: one ``Y`` channel, or ``RGB``.
+
+    Returns
+    -------
+    Path
     """
     path = Path(path)
     data = np.ascontiguousarray(image, dtype=np.float32)
@@ -108,8 +129,19 @@ def write_exr(path, image) -> Path:
 
 
 def write_png(path, image) -> Path:
-    """Write a linear image as an 8-bit sRGB PNG (clipped to [0, 1]; atomically), marked as vcsim's
-    (text chunk ``vcsim``)."""
+    """Write a linear image as an 8-bit sRGB PNG, marked as vcsim's.
+
+    Parameters
+    ----------
+    path : str or Path
+        Written atomically; the text chunk ``vcsim`` marks it.
+    image : (h, w) or (h, w, 3) array
+        Linear radiance, clipped to [0, 1] and sRGB-encoded.
+
+    Returns
+    -------
+    Path
+    """
     from PIL import Image, PngImagePlugin
     path = Path(path)
     encoded = np.round(linear_to_srgb(image) * 255).astype(np.uint8)

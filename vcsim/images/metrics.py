@@ -135,11 +135,15 @@ def band_contrast(image, mask=None, edges=OCTAVE_EDGES) -> np.ndarray:
     return np.sqrt(sums) / mean
 
 
+def db_of_mse(mse: float, peak: float = 1.0) -> float:
+    """A mean squared error as a PSNR in dB: 10 log10(peak^2 / MSE) (+inf for MSE 0)."""
+    return float("inf") if mse <= 0 else float(10.0 * np.log10(peak * peak / mse))
+
+
 def psnr_db(image, reference, mask=None, peak: float = 1.0) -> float:
     """Peak signal-to-noise ratio in dB, 10 log10(peak^2 / MSE) over the masked cells."""
     image, reference, mask = _pair(image, reference, mask)
-    mse = float(np.mean((image[mask] - reference[mask]) ** 2))
-    return float("inf") if mse == 0 else 10.0 * np.log10(peak * peak / mse)
+    return db_of_mse(float(np.mean((image[mask] - reference[mask]) ** 2)), peak)
 
 
 def ssim(image, reference, mask=None) -> float:
@@ -320,8 +324,7 @@ def cell_z_test(test, expected, variance, mask=None, *, dof: int | None = None, 
 
 def noise_floor_psnr_db(variance, mask) -> float:
     """PSNR an exact model would reach against a render with this per-cell variance."""
-    mean_var = float(np.mean(np.asarray(variance)[mask]))
-    return float("inf") if mean_var <= 0 else 10 * np.log10(1.0 / mean_var)
+    return db_of_mse(float(np.mean(np.asarray(variance)[mask])))
 
 
 CENTRE_FRACTION = 0.25      # the centre: cells within this fraction of the half-size of the display

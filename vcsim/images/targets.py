@@ -48,7 +48,21 @@ TARGETS = {
 
 
 def make_target(name: str, width: int, height: int) -> np.ndarray:
-    """A built-in target by name, at width x height light-field cells."""
+    """A built-in target image, made at the light-field resolution.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`TARGETS`: ``camera``, ``astronaut`` (photographs, sRGB-decoded), ``checker``,
+        ``siemens``, ``gratings``.
+    width, height : int
+        Light-field cells (pinholes) across and down.
+
+    Returns
+    -------
+    (height, width) or (height, width, 3) array
+        Linear radiance in [0, 1].
+    """
     if name not in TARGETS:
         raise VcsimError(f"unknown built-in target {name!r} (known: {', '.join(TARGETS)})")
     memory.require(64.0 * width * height, f"a {width}x{height} target image")

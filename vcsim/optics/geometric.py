@@ -11,19 +11,19 @@ import math
 
 import numpy as np
 
-from vcsim.config import DisplayConfig, Eye, Mask
+from vcsim.config import DisplayConfig, EyeConfig, MaskConfig
 from vcsim.errors import VcsimError
 
 JINC_FIRST_ZERO = 1.2196698912665045  # first zero of 2 J1(pi x) / (pi x), in units of 1/diameter
 
 
-def pinhole_area_mm2(mask: Mask) -> float:
+def pinhole_area_mm2(mask: MaskConfig) -> float:
     """Open area of one pinhole: s^2 (square) or pi s^2 / 4 (circle of diameter s)."""
     s = mask.pinhole_size_mm
     return s * s if mask.pinhole_shape == "square" else math.pi * s * s / 4
 
 
-def blur_factor(eye: Eye) -> float:
+def blur_factor(eye: EyeConfig) -> float:
     """beta = 1 - d_o / d_f: a pupil point at offset A maps a display point X to X - A beta.
 
     Thin-lens imaging (thesis Eq. 3.1) expressed in display-plane coordinates; 0 in focus.
@@ -31,7 +31,7 @@ def blur_factor(eye: Eye) -> float:
     return 1.0 - eye.distance_mm / eye.focus_mm
 
 
-def circle_of_confusion_mm(eye: Eye) -> float:
+def circle_of_confusion_mm(eye: EyeConfig) -> float:
     """Diameter of the defocus blur disk on the display plane, a |1 - d_o/d_f| (thesis Eq. 3.9)."""
     return eye.pupil_mm * abs(blur_factor(eye))
 

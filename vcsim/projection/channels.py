@@ -48,7 +48,18 @@ class ChannelProjection:
 
 
 def projection_for(source):
-    """The operator of ``source`` (a :class:`~vcsim.hardware.Hardware` or a configuration): a
-    :class:`ChannelProjection` for a chromatic eye, else one :class:`LightFieldProjection`."""
+    """The analytic operator of a display and eye: per colour channel for a chromatic eye.
+
+    Parameters
+    ----------
+    source : Hardware or DisplayConfig
+        The hardware (:func:`vcsim.hardware.build_hardware` builds one from a configuration).
+
+    Returns
+    -------
+    LightFieldProjection or ChannelProjection
+        One operator (thesis Eq. 7.4's P), or for ``eye.chromatic`` one per channel, each through
+        the eye at that primary's wavelength.
+    """
     hardware = build_hardware(source)
     return ChannelProjection(hardware) if hardware.cfg.eye.chromatic else LightFieldProjection(hardware)

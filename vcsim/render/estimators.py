@@ -16,12 +16,16 @@ ESTIMATORS = ("holes", "film")
 DEFAULT_SAMPLES = {"holes": 1024, "film": 256}     # rays per cell; samples per film pixel
 
 
+def _check_estimator(estimator: str) -> None:
+    if estimator not in ESTIMATORS:
+        raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+
+
 def check_render(cfg, *, estimator: str = "holes", samples: int | None = None, passes: int = 8,
                  film_px_per_cell: int = 3, holes_film: bool = False) -> None:
     """Refuse (one line) a render :func:`render_perceived` would refuse, before any other work:
     an unknown estimator, too few samples or passes, rays or a film beyond memory."""
-    if estimator not in ESTIMATORS:
-        raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+    _check_estimator(estimator)
     if passes < 2:
         raise VcsimError(f"at least 2 passes are needed for the variance estimate (got {passes})")
     samples = DEFAULT_SAMPLES[estimator] if samples is None else samples
@@ -54,8 +58,7 @@ def render_perceived(source, pattern, *, estimator: str = "holes", samples: int 
     -------
     :class:`vcsim.render.photo.Photograph`
     """
-    if estimator not in ESTIMATORS:
-        raise VcsimError(f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})")
+    _check_estimator(estimator)
     hardware = build_hardware(source)
     if hardware.cfg.eye.chromatic:
         return _render_channels(hardware, pattern, estimator=estimator, samples=samples, seed=seed, passes=passes,

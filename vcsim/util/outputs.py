@@ -44,6 +44,7 @@ from vcsim.version import __version__
 
 STAMP = ".vcsim-output.json"
 REFERENCE_MARK = "case.json"      # a regression reference case folder holds one
+REFERENCES = Path("validation/refs")   # the committed regression references: never an output folder
 STAGING_PREFIX = ".vcsim-"
 WRITTEN_BY = f"vcsim {__version__}"
 

@@ -33,8 +33,7 @@ from vcsim.images.metrics import ZTest, cell_z_test
 from vcsim.images.targets import make_target
 from vcsim.projection import LightFieldProjection
 from vcsim.solvers import solve
-
-DEFAULT_REFS = Path("validation/refs")
+from vcsim.util.outputs import REFERENCES
 
 REFERENCE_RENDERS = 64
 # name -> (preset, overrides, estimator, samples of one test render: rays per cell (holes) or
@@ -169,7 +168,7 @@ def diagnostic_files(names) -> list[str]:
     return [f"{name}/{label}.exr" for name in names for label in DIAGNOSTICS]
 
 
-def run_regression(refs: Path = DEFAULT_REFS, out: Path | None = None, seed: int = 0, names=None,
+def run_regression(refs: Path = REFERENCES, out: Path | None = None, seed: int = 0, names=None,
                    variant: str | None = None, progress: bool = True) -> dict[str, dict]:
     """Render every case at its test sample count and compare; on failure write diagnostics to ``out``.
 
@@ -224,7 +223,7 @@ def mask_shifted(pattern: np.ndarray, cfg: DisplayConfig) -> np.ndarray:
     return np.roll(pattern, cfg.mask.pixels_per_pinhole, axis=1)
 
 
-def prove(name: str, refs: Path = DEFAULT_REFS, seeds: int = 20, variant: str | None = None,
+def prove(name: str, refs: Path = REFERENCES, seeds: int = 20, variant: str | None = None,
           progress: bool = True) -> dict:
     """The regression test's calm and power on case ``name``.
 

@@ -88,8 +88,8 @@ def convergence(pass_estimates: np.ndarray, predicted: np.ndarray, mask: np.ndar
         mse = float(np.mean((mean[mask] - predicted[mask]) ** 2))
         noise = float(np.mean(per_pass_var[mask])) / n
         out.append({"passes": n, "samples": n * samples_per_pass,
-                    "agreement_rms": math.sqrt(mse), "agreement_psnr_db": _db(mse),
-                    "noise_rms": math.sqrt(noise), "noise_floor_psnr_db": _db(noise)})
+                    "agreement_rms": math.sqrt(mse), "agreement_psnr_db": metrics.db_of_mse(mse),
+                    "noise_rms": math.sqrt(noise), "noise_floor_psnr_db": metrics.db_of_mse(noise)})
     return out
 
 
@@ -123,10 +123,6 @@ def _contrasts(image: np.ndarray, mask: np.ndarray) -> dict:
     """RMS contrast and the RMS contrast per octave band (:func:`vcsim.images.metrics.band_contrast`)."""
     return {"rms_contrast": metrics.rms_contrast(image, mask),
             "band_contrast": metrics.band_contrast(image, mask).tolist()}
-
-
-def _db(mse: float) -> float:
-    return math.inf if mse <= 0 else -10 * math.log10(mse)
 
 
 Z_HISTOGRAM_LIMIT = 8.0
@@ -341,13 +337,25 @@ def _provenance(hardware: Hardware, believed: Hardware, operators: Predictions, 
 
 
 def write_validation(folder: Path, cfg: DisplayConfig, run: dict) -> dict:
-    """Write EXR + PNG of every image, the report's charts, ``metrics.json`` and ``report.html``
-    into ``folder`` (the CLI's staged output folder, :meth:`vcsim.util.outputs.Outputs.folder`, which
-    puts all of it in place at once, or none). Returns the metrics as written.
+    """Write a validation run: EXR + PNG of every image, the report's charts, ``metrics.json`` and
+    ``report.html``.
 
-    PNGs: target, pattern, rendered and predicted perceived images (sRGB-encoded) and the
-    photographs (scaled by 1 / exposure, so white is white); z, FLIP and variance maps are EXR
-    only, and shown as charts in the report.
+    Parameters
+    ----------
+    folder : Path
+        An existing folder; the CLI's is staged (:meth:`vcsim.util.outputs.Outputs.folder`), which
+        puts all of it in place at once, or none.
+    cfg : DisplayConfig
+        The rendered hardware's configuration.
+    run : dict
+        :func:`run_validation`'s result.
+
+    Returns
+    -------
+    dict
+        The metrics as written. PNGs: target, pattern, rendered and predicted perceived images
+        (sRGB-encoded) and the photographs (scaled by 1 / exposure, so white is white); z, FLIP
+        and variance maps are EXR only, and shown as charts in the report.
     """
     from vcsim.validate.report import write_report
     started = time.perf_counter()
