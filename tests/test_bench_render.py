@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from vcsim.bench.common import samples_for_noise
+from vcsim.bench.common import samples_for_noise, text_table
 from vcsim.bench.render import RENDER_CSV_COLUMNS, RENDER_OUTPUTS
 from vcsim.cli import main
 
@@ -98,3 +98,9 @@ def test_samples_for_noise():
     assert samples_for_noise([100, 400], [0.1, 0.05], 0.05 * np.sqrt(2)) == pytest.approx((200.0, False))
     samples, extrapolated = samples_for_noise([100, 400], [0.1, 0.05], 0.025)
     assert extrapolated and samples == pytest.approx(1600.0)
+
+
+def test_text_table_aligns_and_marks_absent_values():
+    lines = text_table([{"a": 1.23456, "b": 7}, {"a": None}],
+                       [("aa", "a", ">9.3f"), (" b", lambda r: r.get("b"), "<5d")])
+    assert lines == ["       aa b   ", "-" * 14, "    1.2357    ", "        --    "]

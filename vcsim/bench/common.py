@@ -51,3 +51,18 @@ def seconds_fit(samples, seconds) -> tuple[float, float]:
     """seconds = a + b samples (least squares, a >= 0)."""
     b, a = np.polyfit(np.asarray(samples, float), np.asarray(seconds, float), 1)
     return max(float(a), 0.0), float(b)
+
+
+def text_table(rows: list[dict], columns: list[tuple]) -> list[str]:
+    """A bench's rows as aligned text lines: a header, a rule, one line per row. Each column is
+    ``(title, key, spec)``: ``key`` names the row's value or is a function of the row, ``spec`` its
+    format (``">9.3f"``); a value that is absent or None prints as ``-``."""
+    def width(spec: str) -> str:
+        return spec[0] + "".join(c for c in spec[1:].split(".")[0] if c.isdigit())
+
+    def cell(row: dict, key, spec: str) -> str:
+        value = key(row) if callable(key) else row.get(key)
+        return format("-", width(spec)) if value is None else format(value, spec)
+
+    head = "".join(format(title, width(spec)) for title, _, spec in columns)
+    return [head, "-" * len(head)] + ["".join(cell(r, key, spec) for _, key, spec in columns) for r in rows]

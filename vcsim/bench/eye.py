@@ -15,7 +15,7 @@ from functools import partial
 
 import numpy as np
 
-from vcsim.bench.common import cell_noise, median_time, samples_for_noise, seconds_fit
+from vcsim.bench.common import cell_noise, median_time, samples_for_noise, seconds_fit, text_table
 from vcsim.config import load_config
 from vcsim.images.patterns import colour_target
 from vcsim.images.targets import make_target
@@ -104,14 +104,12 @@ def bench_eye(config: str = "ipod-touch4", overrides=(), *, repeats: int = 3, se
 
 
 def format_eye_table(result: dict) -> str:
-    head = (f"{'model':<11}{'build s':>9}{'solve s':>9}{'estimator':>10}{'samples 1%':>12}{'s for 1%':>10}"
-            f"{'RMS vs render':>15}{'noise floor':>13}{'bias':>9}")
-    lines = [head, "-" * len(head)]
-    for r in result["rows"]:
-        lines.append(f"{r['model']:<11}{r['build_s']:>9.3f}{r['solve_s']:>9.3f}{r['estimator']:>10}"
-                     f"{r['samples_for_1pct']:>12.0f}{r['seconds_for_1pct']:>10.2f}{r['rms_vs_exact_render']:>15.4f}"
-                     f"{r['noise_floor']:>13.4f}{r['bias']:>9.4f}")
-    return "\n".join(lines)
+    """The rows of :func:`bench_eye` as a text table."""
+    return "\n".join(text_table(result["rows"], [
+        ("model", "model", "<11"), ("build s", "build_s", ">9.3f"), ("solve s", "solve_s", ">9.3f"),
+        ("estimator", "estimator", ">10"), ("samples 1%", "samples_for_1pct", ">12.0f"),
+        ("s for 1%", "seconds_for_1pct", ">10.2f"), ("RMS vs render", "rms_vs_exact_render", ">15.4f"),
+        ("noise floor", "noise_floor", ">13.4f"), ("bias", "bias", ">9.4f")]))
 
 
 def write_bench_eye(out, result: dict) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vcsim.bench.common import median_time
+from vcsim.bench.common import median_time, text_table
 from vcsim.config import load_config
 from vcsim.hardware import build_hardware
 from vcsim.projection import LightFieldProjection
@@ -57,13 +57,11 @@ def _operator_row(name: str, hardware, repeats: int, explicit: bool) -> dict:
 
 
 def format_operator_table(rows: list[dict]) -> str:
-    head = (f"{'config':<15}{'optics':>7}{'pinholes':>9}{'stored':>11}{'build s':>9}{'apply s':>9}{'adjoint s':>10}"
-            f"{'scipy64 apply':>14}{'scipy64 adj':>12}{'x apply':>8}{'x adj':>7}{'build/geo':>10}{'apply/geo':>10}")
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        scipy = (f"{r['scipy_apply_s']:>14.4f}{r['scipy_adjoint_s']:>12.4f}{r['apply_speedup']:>8.1f}"
-                 f"{r['adjoint_speedup']:>7.1f}" if "scipy_apply_s" in r else f"{'-':>14}{'-':>12}{'-':>8}{'-':>7}")
-        lines.append(f"{r['config']:<15}{r['optics']:>7}{r['pinholes']:>9}{r['stored']:>11}{r['build_s']:>9.3f}"
-                     f"{r['apply_s']:>9.4f}{r['adjoint_s']:>10.4f}{scipy}"
-                     f"{r['build_vs_geometric']:>10.2f}{r['apply_vs_geometric']:>10.2f}")
-    return "\n".join(lines)
+    """The rows of :func:`bench_operator` as a text table (``-`` where SciPy was not timed)."""
+    return "\n".join(text_table(rows, [
+        ("config", "config", "<15"), ("optics", "optics", ">7"), ("pinholes", "pinholes", ">9"),
+        ("stored", "stored", ">11"),
+        ("build s", "build_s", ">9.3f"), ("apply s", "apply_s", ">9.4f"), ("adjoint s", "adjoint_s", ">10.4f"),
+        ("scipy64 apply", "scipy_apply_s", ">14.4f"), ("scipy64 adj", "scipy_adjoint_s", ">12.4f"),
+        ("x apply", "apply_speedup", ">8.1f"), ("x adj", "adjoint_speedup", ">7.1f"),
+        ("build/geo", "build_vs_geometric", ">10.2f"), ("apply/geo", "apply_vs_geometric", ">10.2f")]))

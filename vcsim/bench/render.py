@@ -33,7 +33,7 @@ from functools import partial
 
 import numpy as np
 
-from vcsim.bench.common import cell_noise, power_fit, samples_for_noise, seconds_fit, timed
+from vcsim.bench.common import cell_noise, power_fit, samples_for_noise, seconds_fit, text_table, timed
 from vcsim.config import DisplayConfig, apply_overrides, from_dict, load_config
 from vcsim.images.targets import make_target
 from vcsim.projection import LightFieldProjection, judged_cells
@@ -324,15 +324,11 @@ def equal_noise_speedups(result: dict) -> list[dict]:
 
 def format_render_table(result: dict) -> str:
     """The rows of :func:`bench_render` as a text table, then the 2% aim."""
-    def f(value, fmt):
-        return "-" if value is None else format(value, fmt)
-    head = (f"{'kind':<10}{'name':<28}{'pattern':<12}{'pinholes':>9}{'samples':>8}{'rays/cell':>10}"
-            f"{'seconds':>9}{'noise_rel':>10}{'noise':>9}{'rms_ref':>9}{'bias':>8}")
-    lines = [head, "-" * len(head)]
-    for r in result["rows"]:
-        lines.append(f"{r['kind']:<10}{r['name']:<28}{r['pattern']:<12}{r['pinholes']:>9}{f(r['samples'], 'd'):>8}"
-                     f"{f(r['rays_per_cell'], 'd'):>10}{r['seconds']:>9.3f}{f(r['noise_rel'], '.4f'):>10}"
-                     f"{f(r['noise'], '.4f'):>9}{f(r['rms_vs_reference'], '.4f'):>9}{f(r['bias_estimate'], '.4f'):>8}")
+    lines = text_table(result["rows"], [
+        ("kind", "kind", "<10"), ("name", "name", "<28"), ("pattern", "pattern", "<12"), ("pinholes", "pinholes", ">9"),
+        ("samples", "samples", ">8d"), ("rays/cell", "rays_per_cell", ">10d"), ("seconds", "seconds", ">9.3f"),
+        ("noise_rel", "noise_rel", ">10.4f"), ("noise", "noise", ">9.4f"), ("rms_ref", "rms_vs_reference", ">9.4f"),
+        ("bias", "bias_estimate", ">8.4f")])
     fp = result["film_pixel_noise_sqrt_spp"]
     lines.append(f"reference noise floor {result['reference']['noise_floor']:.4f} "
                  f"({result['reference']['rays_per_cell']} rays per cell, {result['reference']['seconds']:.1f} s)")

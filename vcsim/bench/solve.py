@@ -20,7 +20,7 @@ import statistics
 
 import numpy as np
 
-from vcsim.bench.common import timed
+from vcsim.bench.common import text_table, timed
 from vcsim.config import load_config
 from vcsim.images.metrics import db_of_mse
 from vcsim.images.patterns import scaled_target
@@ -84,10 +84,8 @@ def _bench_solve_size(cfg, target: str, repeats: int, progress: bool) -> list[di
 
 
 def format_table(rows: list[dict]) -> str:
-    head = (f"{'pinholes':>9} {'pipeline':<19}{'build s':>9}{'solve s':>9}{'total s':>9}{'x seed':>9}"
-            f"{'PSNR dB':>9}{'iters':>7}")
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        lines.append(f"{r['pinholes']:>7}^2 {r['pipeline']:<19}{r['build_s']:>9.3f}{r['solve_s']:>9.3f}"
-                     f"{r['total_s']:>9.3f}{r['ratio']:>9.1f}{r['psnr_db']:>9.3f}{r['iterations']:>7}")
-    return "\n".join(lines)
+    """The rows of :func:`bench_solve` as a text table."""
+    return "\n".join(text_table(rows, [
+        ("pinholes", lambda r: f"{r['pinholes']}^2", ">9"), (" pipeline", lambda r: f" {r['pipeline']}", "<20"),
+        ("build s", "build_s", ">9.3f"), ("solve s", "solve_s", ">9.3f"), ("total s", "total_s", ">9.3f"),
+        ("x seed", "ratio", ">9.1f"), ("PSNR dB", "psnr_db", ">9.3f"), ("iters", "iterations", ">7")]))
