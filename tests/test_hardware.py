@@ -14,7 +14,7 @@ from vcsim.hardware import build_hardware
 from vcsim.images.io import read_image
 from vcsim.validate import CASES
 
-SMALL = ["--set", "panel.width_px=100", "--set", "panel.height_px=80"]
+SMALL = ["--set", "panel.width_px=120", "--set", "panel.height_px=100"]
 RUNS = {   # a full vcsim validate each: (its options, eyes it builds, whether its images are colour)
     "thin lens, colour target": (["--target", "astronaut"], 1, True),
     "Navarro eye": (["--set", "eye.model=schematic"], 1, False),    # config validation builds it, all share it

@@ -218,11 +218,12 @@ def test_schematic_eye_is_reduced_to_its_on_axis_wavefront():
     a = np.stack([r * np.cos(t), r * np.sin(t)], axis=-1).reshape(-1, 2)
     reduced = np.stack([a[:, 0] * -red.beta[0], a[:, 1] * -red.beta[1]], axis=-1) + red.residual.landing(a, 0 * a)
     assert np.abs(reduced - traced.landing(a, 0 * a)).max() < 1e-4
-    # ... and carries the traced eye's paraxial focus: the rho^2 coefficient of its rotationally
-    # symmetric terms is the paraxial defocus, -Rx r^2 / 2 (um, r in mm) with Rx = 1000/d_o - 1000/d_f
+    # ... and carries the traced eye's paraxial focus (where its pupil centre focuses): the rho^2
+    # coefficient of its rotationally symmetric terms is the paraxial defocus, -Rx r^2 / 2 (um, r in
+    # mm) with Rx = 1000/d_o - 1000/d_f
     assert red.beta[0] == pytest.approx(red.beta[1], abs=1e-9)
     c = np.asarray(red.zernike_um)
     rho2 = sum(zk.normalisation(n, 0) * dict(zk.radial_coefficients(n, 0))[1] * c[zk.osa_index(n, 0)]
                for n in range(2, 11, 2))
-    rx = 1000 / cfg.eye.distance_mm - 1000 / traced.focus_mm
+    rx = 1000 / cfg.eye.distance_mm - 1000 / traced.paraxial_focus_mm
     assert rho2 == pytest.approx(-rx * traced.pupil_radius_mm**2 / 2, rel=1e-3)

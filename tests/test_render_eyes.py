@@ -132,18 +132,19 @@ def test_schematic_sensor_is_the_published_navarro_eye_and_focuses_where_it_says
         eye = scene.sensors()[0].eye
     assert eye.power_d == pytest.approx(60.72, abs=0.01)
     assert eye.paraxial.image_focal_length_mm == pytest.approx(22.0291, abs=5e-3)   # tabulated n: 4 decimals
-    assert eye.focus_vergence_d == pytest.approx(0.0, abs=0.01)
+    assert eye.paraxial.focus_vergence_d == pytest.approx(0.0, abs=0.01)
     # the preset's eye, accommodated to 450 mm: the power and focus the sensor traces with
     model = navarro_eye(6.0, 250.0, focus_mm=450.0)
     sensor, a, x, d, w, p = _sample_rays(renderer, SCHEMATIC, n=20000)
     assert sensor.eye.power_d == pytest.approx(model.power_d, rel=1e-12)
     assert sensor.eye.focus_mm == pytest.approx(450.0, rel=1e-9)
-    # paraxial rays from the film centre cross the axis 450 mm in front of the pupil
+    # paraxial rays from the film centre cross the axis at the paraxial focus (the best focus, 450
+    # mm, is nearer: spherical aberration)
     _, a0, x0, _, w0, _ = _sample_rays(renderer, SCHEMATIC, n=40000, position=(0.5, 0.5))
     near = (np.hypot(*a0.T) < 0.2) & (w0 > 0)
     slope = (x0[near] - a0[near]) / 250.0
     crossing = -np.sum(a0[near] * slope, axis=1) / np.sum(slope * slope, axis=1)
-    assert near.sum() > 5 and np.abs(crossing - 450.0).max() < 2.0
+    assert near.sum() > 5 and np.abs(crossing - model.paraxial_focus_mm).max() < 3.0
     # every sampled ray is the one the model perceives at its film point
     ok = w > 0
     landed, valid = eye_model(SCHEMATIC.eye).landing_valid(a[ok], x[ok])
@@ -172,7 +173,8 @@ def test_schematic_weights_are_the_models_jacobian_and_the_bounds_hold_every_ray
     # bounds: rays from random retina points through a wide square that get out lie in their box
     optics = sensor.optics
     table = exit_pupil_bounds(optics, sensor.rho_max, sensor.bins)
-    q = (rng.random((400, 2)) - 0.5) * 2 * np.array([sensor.half_x, sensor.half_y]) * optics.magnification
+    d = (rng.random((400, 2)) - 0.5) * 2 * np.array([sensor.half_x, sensor.half_y]) / sensor.distance
+    q = np.stack(optics.chief.to_retina(d[:, 0], d[:, 1]), axis=-1)
     e = (rng.random((400, 2000, 2)) - 0.5) * 4 * optics.iris_radius_mm
     qx, qy = (np.repeat(v, 2000) for v in q.T)
     valid = trace_out_of_eye(optics, qx, qy, e[..., 0].ravel(), e[..., 1].ravel())[6]

@@ -109,8 +109,13 @@ class EyeConfig:
     * ``schematic``: an aspheric schematic eye traced surface by surface: the Navarro eye, or the
       ``surface`` table (``[[eye.surface]]``: radius_mm, conic, thickness_mm, index or material,
       is_stop, semi_diameter_mm) for another eye or a camera lens. ``accommodation_d`` may be
-      given instead of the focus; ``focus_mm`` is then the model's paraxial focus (negative:
+      given instead of the focus; ``focus_mm`` is then the model's best focus (negative:
       beyond infinity).
+
+    ``focus_mm`` means the best (minimum-RMS) focus for every model: the distance whose image has
+    no Zernike defocus over the pupil (:mod:`vcsim.eyes.traced_wavefront`); the thin lens and the
+    Zernike eye's lens focus there, a schematic eye is accommodated (or a camera's sensor moved)
+    until it does.
 
     ``wavelength_nm`` is the light's (default 555 nm); ``chromatic`` gives each colour channel the
     eye at its primary's wavelength (``panel.primaries_nm``).
@@ -370,10 +375,10 @@ def _resolve_focus(eye: dict) -> dict:
 
 
 def _resolve_schematic(eye: dict) -> dict:
-    """A schematic eye's focus and accommodation, one from the other (the model's paraxial focus).
+    """A schematic eye's focus and accommodation, one from the other (the model's best focus).
 
     The Navarro eye takes ``accommodation_d`` (default 0) or solves the accommodation whose
-    paraxial focus is at ``focus_mm``; a ``surface`` table (a camera lens or another eye) is
+    best focus is at ``focus_mm``; a ``surface`` table (a camera lens or another eye) is
     focused at ``focus_mm`` by moving its image surface, or keeps the table's own focus.
     """
     eye = dict(eye)
@@ -384,7 +389,8 @@ def _resolve_schematic(eye: dict) -> dict:
     for key in ("pupil_mm", "distance_mm"):
         _require(isinstance(eye.get(key), float) and eye[key] > 0, f"eye.{key} must be > 0 (got {eye.get(key)})")
     if not eye.get("surface"):             # the Navarro eye is built from its accommodation
-        eye["accommodation_d"] = (accommodation_for_focus(eye.pop("focus_mm"), eye.get("wavelength_nm", 555.0))
+        eye["accommodation_d"] = (accommodation_for_focus(eye.pop("focus_mm"), eye.get("wavelength_nm", 555.0),
+                                                          pupil_mm=eye["pupil_mm"])
                                   if "focus_mm" in eye else eye.get("accommodation_d") or 0.0)
     model = build_eye(*eye_spec({**eye, "model": "schematic"}))    # the run's hardware gets this same eye
     eye["focus_mm"] = float(model.focus_mm)

@@ -24,9 +24,9 @@ def make_eye(model: str, **params) -> Eye:
         ``thin-lens``: :class:`ThinLensEye` (pupil_mm, distance_mm, focus_mm | prescription_d,
         reference_nm, wavelength_nm). ``zernike``: :class:`ZernikeEye` (the same plus zernike_um,
         cylinder_d, axis_deg). ``schematic``: :func:`navarro_eye` (pupil_mm, distance_mm,
-        accommodation_d | focus_mm, wavelength_nm, vitreous_mm, mapping), or, with ``surfaces=[{...},
+        accommodation_d | focus_mm, wavelength_nm, vitreous_mm, gaze), or, with ``surfaces=[{...},
         ...]``, :meth:`SchematicEye.from_table` (pupil_mm, distance_mm, wavelength_nm, focus_mm, name,
-        mapping).
+        gaze).
     **params
         Keyword arguments of the chosen constructor.
 

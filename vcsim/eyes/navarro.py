@@ -48,9 +48,11 @@ from scipy.optimize import brentq
 
 from vcsim.errors import VcsimError
 from vcsim.eyes.chromatic_aberration import check_wavelength_nm
+from vcsim.eyes.gaze import Gaze
 from vcsim.eyes.materials import navarro_medium as medium
 from vcsim.eyes.schematic import SchematicEye
 from vcsim.eyes.surfaces import OpticalSystem, Surface
+from vcsim.eyes.traced_wavefront import FAR_MM, TracedSystem, best_focus, defocus_at
 
 __all__ = ["VITREOUS_MM", "accommodation_for_focus", "navarro_eye", "navarro_surfaces"]
 
@@ -103,15 +105,13 @@ def navarro_surfaces(accommodation_d: float = 0.0, *, vitreous_mm: float = VITRE
     ]
 
 
-def _focus_vergence(a: float, wavelength_nm: float, vitreous_mm: float) -> float:
-    return OpticalSystem(navarro_surfaces(a, vitreous_mm=vitreous_mm)).paraxial(wavelength_nm).focus_vergence_d
-
-
-def accommodation_for_focus(focus_mm: float, wavelength_nm: float = 555.0, *, vitreous_mm: float = VITREOUS_MM,
+def accommodation_for_focus(focus_mm: float, wavelength_nm: float = 555.0, *, pupil_mm: float = 6.0,
+                            vitreous_mm: float = VITREOUS_MM,
                             max_accommodation_d: float = MAX_ACCOMMODATION_D) -> float:
-    """The Navarro eye's accommodation A whose paraxial focus (the retina's conjugate) lies
-    ``focus_mm`` in front of it (``inf`` allowed): a paraxial solve, no eye built. One-line
-    :class:`VcsimError` if it needs A < 0 (beyond the far point) or more than ``max_accommodation_d``."""
+    """The Navarro eye's accommodation A whose best focus -- no Zernike defocus c(2,0) over the
+    ``pupil_mm`` pupil (:mod:`vcsim.eyes.traced_wavefront`) -- lies ``focus_mm`` in front of its
+    entrance pupil (``inf`` allowed). One-line :class:`VcsimError` if it needs A < 0 (beyond the
+    far point) or more than ``max_accommodation_d``."""
     nm, max_d = check_wavelength_nm(wavelength_nm), float(max_accommodation_d)
     try:
         f = float(focus_mm)
@@ -119,22 +119,28 @@ def accommodation_for_focus(focus_mm: float, wavelength_nm: float = 555.0, *, vi
         raise VcsimError(f"eye focus_mm must be a number, not {focus_mm!r}") from None
     if not f > 0:
         raise VcsimError(f"eye focus_mm must be positive, not {focus_mm!r}")
-    target = 0.0 if math.isinf(f) else 1000.0 / f
-    v0 = _focus_vergence(0.0, nm, vitreous_mm)
-    v1 = _focus_vergence(max_d, nm, vitreous_mm)
-    if target < v0 - 1e-12:
+    distance = FAR_MM if math.isinf(f) else f
+
+    def trial(a):
+        return TracedSystem(OpticalSystem(navarro_surfaces(a, vitreous_mm=vitreous_mm)), nm, pupil_mm, "navarro")
+
+    def defocus(a):            # > 0: the eye focuses nearer than the object (too much accommodation)
+        return defocus_at(trial(a), distance)
+    relaxed, full = defocus(0.0), defocus(max_d)
+    if relaxed > 0:
+        vergence = best_focus(trial(0.0))
+        far = math.inf if vergence == 0 else 1000.0 / vergence
         raise VcsimError(f"the Navarro eye cannot focus at {f:g} mm: it would need negative accommodation "
-                         f"(its far point is {1000.0 / v0 if v0 > 0 else math.inf:.4g} mm at {nm:g} nm)")
-    if target > v1:
+                         f"(its far point is {far:.4g} mm at {nm:g} nm with a {pupil_mm:g} mm pupil)")
+    if full < 0:
         raise VcsimError(f"the Navarro eye cannot focus at {f:g} mm: it needs more than {max_d:g} D of "
-                         f"accommodation (near point {1000.0 / v1:.4g} mm)")
-    return 0.0 if target <= v0 else brentq(lambda a: _focus_vergence(a, nm, vitreous_mm) - target,
-                                           0.0, max_d, xtol=1e-12, rtol=1e-14)
+                         "accommodation")
+    return brentq(defocus, 0.0, max_d, xtol=1e-12, rtol=1e-14)
 
 
 def navarro_eye(pupil_mm: float = 6.0, distance_mm: float = 250.0, *, accommodation_d: float | None = None,
                 focus_mm: float | None = None, wavelength_nm: float = 555.0, vitreous_mm: float = VITREOUS_MM,
-                max_accommodation_d: float = MAX_ACCOMMODATION_D, mapping: str = "paraxial") -> SchematicEye:
+                max_accommodation_d: float = MAX_ACCOMMODATION_D, gaze: Gaze | None = None) -> SchematicEye:
     """The Navarro schematic eye as a :class:`~vcsim.eyes.schematic.SchematicEye`.
 
     Parameters
@@ -147,15 +153,16 @@ def navarro_eye(pupil_mm: float = 6.0, distance_mm: float = 250.0, *, accommodat
         Accommodation A (0 to ``max_accommodation_d``); default 0 unless ``focus_mm`` is given.
     focus_mm : float, optional
         Instead of A: the distance from the entrance pupil to focus at; A is solved so that the
-        paraxial retina conjugate is there (one-line VcsimError if it needs A < 0 or A > max).
+        eye's best focus is there (:func:`accommodation_for_focus`; one line if it needs A < 0 or
+        A > max).
     wavelength_nm : float, optional
         Default 555 nm (the unaccommodated eye is then ~0.05 D hyperopic: it is emmetropic at 543).
     vitreous_mm : float, optional
         See :func:`navarro_surfaces`.
     max_accommodation_d : float, optional
         Upper limit for A (10 D, the range of the 1985 fits).
-    mapping : {"paraxial", "chief-ray"}, optional
-        Retina-to-display mapping of the perceived position (see :mod:`vcsim.eyes.schematic`).
+    gaze : Gaze, optional
+        The eye's pose (:mod:`vcsim.eyes.gaze`).
 
     Returns
     -------
@@ -173,14 +180,15 @@ def navarro_eye(pupil_mm: float = 6.0, distance_mm: float = 250.0, *, accommodat
     if accommodation_d is not None and focus_mm is not None:
         raise VcsimError("give the Navarro eye accommodation_d or focus_mm, not both")
     if focus_mm is not None:
-        acc = accommodation_for_focus(focus_mm, nm, vitreous_mm=vitreous_mm, max_accommodation_d=max_d)
+        acc = accommodation_for_focus(focus_mm, nm, pupil_mm=pupil_mm, vitreous_mm=vitreous_mm,
+                                      max_accommodation_d=max_d)
     else:
         acc = _check_accommodation(0.0 if accommodation_d is None else accommodation_d, max_d)
 
     def rebuild(new_nm: float) -> SchematicEye:
         return navarro_eye(pupil_mm, distance_mm, accommodation_d=acc, wavelength_nm=new_nm,
-                           vitreous_mm=vitreous_mm, max_accommodation_d=max_d, mapping=mapping)
+                           vitreous_mm=vitreous_mm, max_accommodation_d=max_d, gaze=gaze)
 
     return SchematicEye(navarro_surfaces(acc, vitreous_mm=vitreous_mm), pupil_mm=pupil_mm,
                         distance_mm=distance_mm, wavelength_nm=nm, accommodation_d=acc, name="navarro",
-                        mapping=mapping, rebuild=rebuild)
+                        gaze=gaze, rebuild=rebuild)

@@ -43,9 +43,10 @@ class ReducedEye:
     note         one line saying what the reduction keeps and drops
     ============ =================================================================================
 
-    A schematic (ray-traced) eye is reduced to its on-axis wavefront, the Zernike fit
-    (:data:`SCHEMATIC_TERMS` terms) of the exact trace for the display point on its axis at
-    ``distance_mm``, which carries its paraxial focus and its on-axis aberrations: **the reduced
+    A schematic (ray-traced) eye is reduced to its on-axis landing, the Zernike expansion
+    (:data:`SCHEMATIC_TERMS` terms) whose slopes reproduce the exact trace for the display point on
+    its axis at ``distance_mm`` (:meth:`vcsim.eyes.SchematicEye.landing_zernike_um`), which carries
+    its focus and its on-axis aberrations: **the reduced
     model ignores the field dependence** (off-axis astigmatism, coma, field curvature, distortion) of
     the traced eye. Measured for the Navarro eye focused at 450 mm on the iPod optics (random
     per-pixel patterns, exact-trace Monte Carlo): its defocused blur's centroid moves towards the
@@ -95,7 +96,7 @@ def reduced_eye(model: Eye) -> ReducedEye:
 def _reduce(model: Eye) -> ReducedEye:
     kind = "schematic" if isinstance(model, SchematicEye) else "zernike"
     if kind == "schematic":
-        total = model.zernike_um(SCHEMATIC_TERMS)
+        total = model.landing_zernike_um(SCHEMATIC_TERMS)
         lens = ZernikeEye(model.pupil_mm, model.distance_mm, zernike_um=total, reference_nm=model.wavelength_nm)
         plate = total
         name = getattr(model, "name", "schematic")

@@ -8,44 +8,45 @@ decentrations), no diffraction in :meth:`~SchematicEye.landing` (see :mod:`vcsim
 Geometry: the cornea's vertex is at z = 0, light travels to +z; x, y are vcsim's display axes (the
 system is rotationally symmetric, so the handedness does not matter). The entrance pupil (the
 paraxial image of the stop in object space) is at ``z_E``; the display plane is ``distance_mm`` in
-front of it, at ``z = z_E - distance_mm``.
+front of it, at ``z = z_E - distance_mm``. A :class:`~vcsim.eyes.gaze.Gaze` turns the eye about its
+centre of rotation: display points and pupil points are then given in the unturned frame, the
+pupil's centre moves with the eye (:attr:`SchematicEye.pupil_centre`) and the pupil points lie on
+the plane through it parallel to the display.
 
-**Perceived position.** For display point X and entrance-pupil point A the real ray is started at
-(X, z_E - d_o) and aimed at (A, z_E) — a straight line in object space, i.e. pupil coordinates are
-those of the paraxial entrance pupil (no iterative ray aiming; the real ray crosses the iris
-slightly off the paraxial image of A when there is pupil aberration). It is traced, surface by
-surface, to the image surface, giving the retinal point q. The perceived position is the display
-point the eye attributes to q:
+**Perceived position.** For display point X and pupil point A the real ray from X through A is
+traced, surface by surface, to the image surface, giving the retinal point q. It is perceived at
+the display point whose real chief ray (through the centre of the entrance pupil) lands at q
+(:class:`~vcsim.eyes.chief_ray.ChiefRayMap`): every chief ray is perceived where it starts,
+``P = X``, so the eye's distortion, the curvature of the retina included, is not an error of
+perception; a perfect eye focused on the display gives ``P = X`` for every ray, and a defocused
+paraxial one the thin-lens ``P = X - A (1 - d_o/d_f)``. Pupil coordinates are those of the
+paraxial entrance pupil (no iterative ray aiming).
 
-* ``mapping="paraxial"`` (default): ``P = (q_x, q_y) / m_c``, with ``m_c`` the paraxial chief-ray
-  magnification from the display plane to the retina vertex plane. A perfect eye focused on the
-  display gives ``P = X``; a defocused paraxial one gives the thin-lens ``P = X - A (1 - d_o/d_f)``.
-  Real chief rays include the eye's distortion.
-* ``mapping="chief-ray"``: P is the display point whose *real* chief ray (through the centre of the
-  entrance pupil) lands at the same retinal radius and azimuth (a monotone radial table of real
-  chief rays, inverted with a cubic spline; NumPy only); then ``P = X`` for every chief ray, as in
-  the thin-lens contract.
+**The pupil.** ``landing`` does not stop rays at the iris (the model's pupil is the disk of
+``pupil_mm`` on the entrance-pupil plane); ``clip_stop=True`` stops them at the real iris
+(:attr:`SchematicEye.iris_radius_mm`), whose opening seen from off axis is the real pupil.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.optimize import brentq
 
 from vcsim.errors import VcsimError
 from vcsim.eyes import zernike as zk
 from vcsim.eyes.base import Eye, as_points, check_positive
+from vcsim.eyes.chief_ray import ChiefRayMap
 from vcsim.eyes.chromatic_aberration import check_wavelength_nm
+from vcsim.eyes.gaze import Gaze
 from vcsim.eyes.materials import get_material
 from vcsim.eyes.surfaces import FAILURES, OpticalSystem, Surface, TraceResult
+from vcsim.eyes.traced_wavefront import FAR_MM, best_focus, defocus_at, fit_wavefront, pupil_grid
 
 __all__ = ["SchematicEye", "surfaces_from_table"]
-
-_MAPPINGS = ("paraxial", "chief-ray")
-
 
 def surfaces_from_table(rows: Sequence[Mapping]) -> list[Surface]:
     """Surfaces from a list of plain dicts (object to image; the last row is the image surface).
@@ -125,20 +126,20 @@ class SchematicEye(Eye):
         **Entrance**-pupil diameter; the stop is sized to ``pupil_mm / (2 m_p)`` with ``m_p`` the
         paraxial pupil magnification.
     distance_mm : float
-        Entrance pupil to display plane.
+        Entrance pupil (of the unturned eye) to display plane.
     wavelength_nm : float, optional
         Wavelength for the media (default 555 nm).
     accommodation_d : float, optional
         Accommodation the surfaces were built for (reported; None for a fixed system).
     name : str, optional
         Label (e.g. ``"navarro"``).
-    mapping : {"paraxial", "chief-ray"}, optional
-        How a retinal point is mapped back to the display plane (module docstring).
     rebuild : callable, optional
         ``rebuild(wavelength_nm) -> SchematicEye`` used by :meth:`at_wavelength` (the Navarro eye keeps
         its accommodation); by default the same surfaces are re-evaluated at the new wavelength.
     check : bool, optional
         Refuse (one-line :class:`VcsimError`) a system that cannot trace its axial bundle.
+    gaze : Gaze, optional
+        The eye's pose (default: looking straight at the display).
 
     References
     ----------
@@ -150,15 +151,13 @@ class SchematicEye(Eye):
 
     def __init__(self, surfaces: Sequence[Surface], *, pupil_mm: float, distance_mm: float,
                  wavelength_nm: float = 555.0, accommodation_d: float | None = None, name: str = "schematic",
-                 mapping: str = "paraxial", rebuild: Callable[[float], SchematicEye] | None = None,
-                 check: bool = True):
+                 rebuild: Callable[[float], SchematicEye] | None = None, check: bool = True,
+                 gaze: Gaze | None = None):
         self.pupil_mm = check_positive("eye pupil_mm", pupil_mm)
         self.distance_mm = check_positive("eye distance_mm", distance_mm)
         self.wavelength_nm = check_wavelength_nm(wavelength_nm)
-        if mapping not in _MAPPINGS:
-            raise VcsimError(f"eye mapping must be one of {', '.join(_MAPPINGS)}, not {mapping!r}")
-        self.mapping = mapping
         self.name = name
+        self.gaze = gaze or Gaze()
         self._accommodation = None if accommodation_d is None else float(accommodation_d)
         self._rebuild = rebuild
         self.system = OpticalSystem(surfaces)
@@ -166,8 +165,7 @@ class SchematicEye(Eye):
         if not self.paraxial.power_d > 0:
             raise VcsimError(f"{name}: the system has no positive power ({self.paraxial.power_d:.4g} D)")
         self.stop_radius_mm = self.pupil_radius_mm / self.paraxial.pupil_magnification
-        self.chief_ray_magnification = self.paraxial.chief_ray_magnification(self.distance_mm)
-        self._zernike_cache: dict[int, np.ndarray] = {}
+        self._zernike_cache: dict[tuple, np.ndarray] = {}
         if check:
             self.check_axial_bundle()
 
@@ -175,85 +173,146 @@ class SchematicEye(Eye):
     @classmethod
     def from_table(cls, rows: Sequence[Mapping], *, pupil_mm: float, distance_mm: float,
                    wavelength_nm: float = 555.0, focus_mm: float | None = None, name: str = "custom",
-                   mapping: str = "paraxial") -> SchematicEye:
+                   gaze: Gaze | None = None) -> SchematicEye:
         """A schematic eye or camera from plain surface dicts (see :func:`surfaces_from_table`).
 
         Parameters
         ----------
         rows : sequence of mapping
             Surface rows, the last one the image surface.
-        pupil_mm, distance_mm, wavelength_nm, name, mapping
+        pupil_mm, distance_mm, wavelength_nm, name, gaze
             As the constructor.
         focus_mm : float, optional
             Focus the system on a plane this far in front of the entrance pupil (``inf`` allowed) by
-            moving the image surface: the second-to-last row's thickness becomes the paraxial image
-            distance at ``wavelength_nm`` (a camera focusing; no accommodation).
+            moving the image surface: the second-to-last row's thickness becomes the distance at
+            which the object's image has no Zernike defocus (best focus, :func:`best_focus`) at
+            ``wavelength_nm`` (a camera focusing; no accommodation).
 
         Returns
         -------
         SchematicEye
         """
         surfaces = surfaces_from_table(rows)
-        if focus_mm is not None:
-            f = check_positive("focus_mm", focus_mm, allow_inf=True)
-            d = OpticalSystem(surfaces).image_distance_for(f, check_wavelength_nm(wavelength_nm))
-            if d < 0:
-                raise VcsimError(f"{name}: the image of a plane at {f:g} mm lies before the last surface")
-            s = surfaces[-2]
-            surfaces[-2] = Surface(s.radius_mm, s.conic, d, s.material, s.is_stop, s.semi_diameter_mm, s.name)
-        return cls(surfaces, pupil_mm=pupil_mm, distance_mm=distance_mm, wavelength_nm=wavelength_nm,
-                   name=name, mapping=mapping)
+        nm = check_wavelength_nm(wavelength_nm)
 
-    # -- tracing -------------------------------------------------------------------------------
+        def make(image_distance=None):
+            rows_ = list(surfaces)
+            if image_distance is not None:
+                s = rows_[-2]
+                rows_[-2] = Surface(s.radius_mm, s.conic, image_distance, s.material, s.is_stop,
+                                    s.semi_diameter_mm, s.name)
+            return cls(rows_, pupil_mm=pupil_mm, distance_mm=distance_mm, wavelength_nm=nm, name=name,
+                       gaze=gaze, check=image_distance is None)
+        if focus_mm is None:
+            return make()
+        f = check_positive("focus_mm", focus_mm, allow_inf=True)
+        paraxial = OpticalSystem(surfaces).image_distance_for(f, nm)
+        if paraxial < 0:
+            raise VcsimError(f"{name}: the image of a plane at {f:g} mm lies before the last surface")
+        distance = FAR_MM if math.isinf(f) else f
+
+        def miss(d):                      # the image's Zernike defocus at that image distance
+            return defocus_at(make(d), distance)
+        lo, hi = paraxial * 0.98, paraxial * 1.02
+        if miss(lo) * miss(hi) > 0:
+            raise VcsimError(f"{name}: no image distance within 2 % of the paraxial one focuses it at {f:g} mm")
+        eye = make(brentq(miss, lo, hi, xtol=1e-12, rtol=1e-14))
+        eye.check_axial_bundle()
+        return eye
+
+    # -- where the eye is ----------------------------------------------------------------------
     @property
     def entrance_pupil_z(self) -> float:
-        """z of the entrance pupil (mm behind the first vertex)."""
+        """z of the entrance pupil (mm behind the first vertex, eye frame)."""
         return self.paraxial.entrance_pupil_z
 
+    @property
+    def display_z(self) -> float:
+        """z of the display plane in the display frame (the unturned eye's frame)."""
+        return self.entrance_pupil_z - self.distance_mm
+
+    @functools.cached_property
+    def pupil_centre(self) -> np.ndarray:
+        """The entrance pupil's centre in the display frame (it moves as the eye turns)."""
+        return self.gaze.point_to_display([0.0, 0.0, self.entrance_pupil_z])
+
+    @property
+    def pupil_position_mm(self) -> tuple[float, float, float]:
+        """(x, y) of the pupil centre relative to the unturned axis and its distance to the display."""
+        e = self.pupil_centre
+        return float(e[0]), float(e[1]), float(e[2] - self.display_z)
+
+    @functools.cached_property
+    def iris_radius_mm(self) -> float:
+        """The real iris: the radius at which the real rim ray of the on-axis bundle from the display
+        crosses the stop, so that on the axis the real pupil is the model's (the paraxial size,
+        ``pupil_mm / (2 m_p)``, is crossed by that ray farther out: the cornea's pupil aberration,
+        1.7 % for the Navarro eye at 6 mm). Off the axis the real pupil then differs from the disk
+        only by that aberration's field dependence (:mod:`vcsim.eyes.field`)."""
+        stop = self.system.stop_index
+        if stop is None:
+            raise VcsimError(f"{self.name}: the eye has no aperture stop (is_stop)")
+        if stop == 0:                        # the stop in front (a camera): it is the entrance pupil
+            return float(self.pupil_radius_mm)
+        upto = OpticalSystem(list(self.system.surfaces[:stop + 1]), self.system.object_material)
+        start, direction, _ = self.system.rays_to(np.array([[0.0, 0.0, self.display_z]]),
+                                               np.array([[self.pupil_radius_mm, 0.0, self.entrance_pupil_z]]))
+        tr = upto.trace(*start.T, *direction.T, self.wavelength_nm)
+        if not bool(tr.valid[0]):
+            raise VcsimError(f"{self.name}: the rim ray of the {self.pupil_mm:g} mm pupil does not reach the iris")
+        return float(math.hypot(float(tr.x[0]), float(tr.y[0])))
+
+    @functools.cached_property
+    def chief_rays(self) -> ChiefRayMap:
+        """The chief-ray mapping that says where a retinal point is perceived (module doc)."""
+        ze = self.entrance_pupil_z
+
+        def signed_radius(t):
+            o = np.stack([100.0 * t, np.zeros_like(t), np.full_like(t, ze - 100.0)], axis=-1)
+            start, direction, _ = self.system.rays_to(o, np.broadcast_to([0.0, 0.0, ze], o.shape))
+            tr = self.system.trace(*start.T, *direction.T, self.wavelength_nm)
+            return np.where(tr.valid, tr.x, np.nan)
+        return ChiefRayMap.fit(signed_radius, self.name)
+
+    # -- tracing -------------------------------------------------------------------------------
+    def _display_rays(self, pupil_xy, display_xy):
+        """Eye-frame start points and directions of the rays from display points X through pupil
+        points A (display frame, unturned axis; A on the plane through the pupil centre)."""
+        a, x = as_points(pupil_xy, display_xy)
+        e, g = self.pupil_centre, self.gaze
+        ox, oy, oz = g.to_eye(x[..., 0], x[..., 1], np.full(x.shape[:-1], self.display_z))
+        tx, ty, tz = g.to_eye(e[0] + a[..., 0], e[1] + a[..., 1], np.full(a.shape[:-1], e[2]))
+        start, unit, _ = self.system.rays_to(np.stack([ox, oy, oz], -1), np.stack([tx, ty, tz], -1))
+        return start, unit
+
     def trace_from_display(self, pupil_xy, display_xy, *, clip_stop: bool = False) -> TraceResult:
-        """Trace the rays from display points X aimed at entrance-pupil points A to the image surface.
+        """Trace the rays from display points X aimed at pupil points A to the image surface.
 
         Parameters
         ----------
         pupil_xy, display_xy : array_like, shape (..., 2)
-            A (mm, relative to the pupil centre) and X (mm, relative to the axis), broadcast.
+            A (mm, relative to the pupil centre) and X (mm, relative to the unturned axis), broadcast.
         clip_stop : bool, optional
-            Also flag rays outside the stop (real-ray vignetting by the iris).
+            Also flag rays outside the real iris (:attr:`iris_radius_mm`).
 
         Returns
         -------
         TraceResult
         """
-        a, x = as_points(pupil_xy, display_xy)
-        ze, d = self.entrance_pupil_z, self.distance_mm
-        ox, oy = x[..., 0], x[..., 1]
-        return self.system.trace(ox, oy, np.full(ox.shape, ze - d), a[..., 0] - ox, a[..., 1] - oy,
-                                 np.full(ox.shape, d), self.wavelength_nm,
-                                 stop_radius_mm=self.stop_radius_mm if clip_stop else None)
+        start, unit = self._display_rays(pupil_xy, display_xy)
+        return self.system.trace(start[..., 0], start[..., 1], start[..., 2], unit[..., 0], unit[..., 1],
+                                 unit[..., 2], self.wavelength_nm,
+                                 stop_radius_mm=self.iris_radius_mm if clip_stop else None)
 
-    def _to_display(self, qx, qy, xp=np):
-        if self.mapping == "paraxial":
-            m = self.chief_ray_magnification
-            return qx / m, qy / m
-        rho = np.hypot(qx, qy)
-        finite = np.isfinite(rho)
-        rmax = float(np.max(rho[finite], initial=0.0)) / abs(self.chief_ray_magnification)
-        r_grid, h = self._chief_ray_table(1.25 * rmax + 1.0)
-        r = CubicSpline(h, r_grid)(np.where(finite, rho, 0.0))
-        scale = np.where(rho > 0, r / np.where(rho > 0, rho, 1.0), 1.0 / abs(self.chief_ray_magnification))
-        scale = np.where(finite, scale, np.nan)
-        s = -scale if self.chief_ray_magnification < 0 else scale
-        return qx * s, qy * s
-
-    def _chief_ray_table(self, r_max: float, n: int = 513):
-        """Display radius grid and the |retinal radius| of its real chief rays (monotone)."""
-        r = np.linspace(0.0, r_max, n)
-        tr = self.trace_from_display(np.zeros((n, 2)), np.stack([r, np.zeros(n)], axis=-1))
-        h = np.abs(tr.x)
-        if not (np.all(tr.valid) and np.all(np.diff(h) > 0)):
-            raise VcsimError(f"{self.name}: chief rays beyond {r_max:.4g} mm on the display cannot be mapped "
-                             "(use mapping='paraxial' or a smaller field)")
-        return r, h
+    def perceived(self, qx, qy, xp=np):
+        """Where a retinal point (eye frame) is perceived: the display point of its chief ray."""
+        tx, ty = self.chief_rays.to_slopes(qx, qy, xp)
+        g, e = self.gaze, self.pupil_centre
+        if not g.turned:
+            return e[0] + self.distance_mm * tx, e[1] + self.distance_mm * ty
+        wx, wy, wz = g.direction_to_display(tx, ty, -1.0 + 0.0 * tx)   # from the pupil towards the display
+        s = (self.display_z - e[2]) / wz
+        return e[0] + s * wx, e[1] + s * wy
 
     def landing_valid(self, pupil_xy, display_xy, *, clip_stop: bool = False):
         """Perceived positions and the mask of rays that reached the image surface.
@@ -262,7 +321,7 @@ class SchematicEye(Eye):
         ----------
         pupil_xy, display_xy : array_like, shape (..., 2)
         clip_stop : bool, optional
-            Also mark rays vignetted by the iris as invalid.
+            Also mark rays stopped by the real iris as invalid.
 
         Returns
         -------
@@ -270,25 +329,27 @@ class SchematicEye(Eye):
             ``(P, valid)``: P of shape (..., 2) (NaN where not valid), valid of shape (...).
         """
         tr = self.trace_from_display(pupil_xy, display_xy, clip_stop=clip_stop)
-        px, py = self._to_display(np.where(tr.valid, tr.x, np.nan), np.where(tr.valid, tr.y, np.nan))
-        return np.stack([px, py], axis=-1), np.asarray(tr.valid)
+        valid = np.asarray(tr.valid)
+        px, py = self.perceived(np.where(valid, tr.x, np.nan), np.where(valid, tr.y, np.nan))
+        return np.stack([px, py], axis=-1), valid
 
     def landing_xy(self, ax, ay, xx, xy, xp=np):
         """Exact-trace landing per component (NaN for rays that miss a surface or are reflected).
 
         With ``xp`` other than NumPy (e.g. :func:`vcsim.eyes.surfaces.drjit_namespace` and Dr.Jit
-        arrays) the same trace runs on those arrays; only ``mapping="paraxial"`` is supported there.
+        arrays) the same trace and mapping run on those arrays (an unturned eye whose display lies
+        beyond the first surface's depth: the renderer's case).
         """
         if xp is np:
             p, _ = self.landing_valid(np.stack([ax, ay], axis=-1), np.stack([xx, xy], axis=-1))
             return p[..., 0], p[..., 1]
-        if self.mapping != "paraxial":
-            raise VcsimError("only mapping='paraxial' runs on non-NumPy arrays")
+        if self.gaze.turned:
+            raise VcsimError("a turned schematic eye traces on NumPy arrays only")
         ze, d = self.entrance_pupil_z, self.distance_mm
         zero = ax * 0.0
         tr = self.system.trace(xx, xy, zero + (ze - d), ax - xx, ay - xy, zero + d, self.wavelength_nm, xp=xp)
-        m = self.chief_ray_magnification
-        return xp.where(tr.valid, tr.x / m, math.nan), xp.where(tr.valid, tr.y / m, math.nan)
+        px, py = self.perceived(tr.x, tr.y, xp)
+        return xp.where(tr.valid, px, math.nan), xp.where(tr.valid, py, math.nan)
 
     def check_axial_bundle(self, n: int = 64) -> None:
         """Raise a one-line :class:`VcsimError` unless the on-axis bundle over the whole pupil traces.
@@ -308,7 +369,10 @@ class SchematicEye(Eye):
         t = 2.0 * np.pi * np.arange(n) / n
         r = self.pupil_radius_mm
         a = np.concatenate([[[0.0, 0.0]], np.stack([r * np.cos(t), r * np.sin(t)], axis=-1)])
-        tr = self.trace_from_display(a, np.zeros(2))
+        ze = self.entrance_pupil_z
+        start, unit, _ = self.system.rays_to(np.array([0.0, 0.0, ze - self.distance_mm]),
+                                          np.stack([a[:, 0], a[:, 1], np.full(len(a), ze)], axis=-1))
+        tr = self.system.trace(*start.T, *unit.T, self.wavelength_nm)
         if not np.all(tr.valid):
             i = int(np.argmax(~tr.valid))
             s = self.system.surfaces[tr.failed_at[i]]
@@ -316,16 +380,19 @@ class SchematicEye(Eye):
                              f"{FAILURES[int(tr.failure[i])]} at surface {s.name!r}")
 
     # -- wavefront -----------------------------------------------------------------------------
-    def zernike_um(self, n_terms: int = 28) -> np.ndarray:
-        """OSA coefficients (um) of the on-axis wavefront error, from transverse ray errors.
+    def field_object(self, field_deg=(0.0, 0.0), distance_mm: float | None = None) -> np.ndarray:
+        """The eye-frame object point at field angles ``(x, y)`` degrees from the eye's axis, on the
+        plane ``distance_mm`` (default the display's) in front of the entrance pupil."""
+        d = self.distance_mm if distance_mm is None else float(distance_mm)
+        return np.array([d * math.tan(math.radians(field_deg[0])), d * math.tan(math.radians(field_deg[1])),
+                         self.entrance_pupil_z - d])
 
-        Rays from the on-axis display point at ``distance_mm`` through a polar Gauss grid of the
-        entrance pupil are traced to the retina; their perceived offsets give the wavefront slopes
-        ``grad W = P(A, 0) / d_o`` (the same relation as :class:`~vcsim.eyes.zernike_eye.ZernikeEye`, so a
-        Zernike eye built from these coefficients reproduces this eye's on-axis landing), which are
-        fitted by least squares to the Zernike gradients (a Hartmann-Shack style modal fit, exact to
-        first order in the aberration). ``c_0`` (piston) has no slope and is 0. Relative to a
-        wavefront focused on the display; OSA orientation.
+    def zernike_um(self, n_terms: int = 28) -> np.ndarray:
+        """OSA coefficients (um) of the wave aberration of the on-axis display point at
+        ``distance_mm``, fitted to the exact optical paths (:mod:`vcsim.eyes.traced_wavefront`).
+
+        Relative to a wavefront focused on the display; OSA orientation and normalisation over the
+        entrance pupil's radius; piston 0.
 
         Parameters
         ----------
@@ -338,28 +405,36 @@ class SchematicEye(Eye):
 
         References
         ----------
-        Thesis Sec. 3.1.2 (Hartmann-Shack: wavefront fitted to slopes); Thibos et al. (2002).
+        ANSI Z80.28-2004; thesis Sec. 3.1.2 (the wavefront map) and Sec. 8.1.
         """
-        n_terms = int(n_terms)
-        if n_terms not in self._zernike_cache:
-            order = zk.osa_nm(n_terms - 1)[0]
-            n_r, n_t = max(12, order + 8), max(32, 4 * order + 12)
-            g, w = np.polynomial.legendre.leggauss(n_r)
-            rho = np.sqrt(0.5 * (g + 1.0))        # Gauss in rho^2: equal-area rings, weight w
-            th = 2.0 * np.pi * (np.arange(n_t) + 0.5) / n_t
-            rr, tt = np.meshgrid(rho * self.pupil_radius_mm, th, indexing="ij")
-            ww = np.repeat(w, n_t)
-            a = np.stack([(rr * np.cos(tt)).ravel(), (rr * np.sin(tt)).ravel()], axis=-1)
-            p, valid = self.landing_valid(a, np.zeros(2))
+        return self.zernike_at((0.0, 0.0), n_terms)
+
+    def zernike_at(self, field_deg=(0.0, 0.0), n_terms: int = 28) -> np.ndarray:
+        """:meth:`zernike_um` for the display point at field angles ``(x, y)`` degrees from the
+        eye's axis (the eye's own optics: its gaze does not enter)."""
+        key = ("opl", float(field_deg[0]), float(field_deg[1]), int(n_terms))
+        if key not in self._zernike_cache:
+            self._zernike_cache[key] = fit_wavefront(self, self.field_object(field_deg), int(n_terms))
+        return self._zernike_cache[key].copy()
+
+    def landing_zernike_um(self, n_terms: int = 66) -> np.ndarray:
+        """The Zernike expansion whose wavefront-slope landing ``P = d_o grad W(A)`` reproduces this
+        eye's exact on-axis landing (a least-squares fit to the traced perceived offsets, not the
+        wave aberration: the two differ by the pupil's distortion, 1-2 %; the isoplanatic reduced
+        eye, :mod:`vcsim.eyes.reduced`, integrates this one)."""
+        key = ("landing", int(n_terms))
+        if key not in self._zernike_cache:
+            order = zk.osa_nm(int(n_terms) - 1)[0]
+            a, ww = pupil_grid(self.pupil_radius_mm, order)
+            p, valid = self.landing_valid(a, np.tile(self.pupil_centre[:2], (len(a), 1)))
             if not valid.all():
                 raise VcsimError(f"{self.name} eye: part of the {self.pupil_mm:g} mm pupil does not trace")
-            s = p / self.distance_mm
+            s = (p - self.pupil_centre[:2]) / self.distance_mm
             ox, oy = zk.display_to_osa(a[:, 0], a[:, 1])
             gx, gy = zk.display_to_osa(s[:, 0], s[:, 1])
-            c = zk.fit_zernike_gradient(ox, oy, gx * 1e3, gy * 1e3, n_terms, radius=self.pupil_radius_mm,
-                                        weights=ww)
-            self._zernike_cache[n_terms] = c
-        return self._zernike_cache[n_terms].copy()
+            self._zernike_cache[key] = zk.fit_zernike_gradient(ox, oy, gx * 1e3, gy * 1e3, int(n_terms),
+                                                               radius=self.pupil_radius_mm, weights=ww)
+        return self._zernike_cache[key].copy()
 
     # -- focus, power, wavelength --------------------------------------------------------------
     @property
@@ -367,14 +442,26 @@ class SchematicEye(Eye):
         """Paraxial equivalent power of the whole system (dioptres)."""
         return self.paraxial.power_d
 
+    @functools.cached_property
+    def best_focus_vergence_d(self) -> float:
+        """Dioptric distance (from the entrance pupil) of the best focus: the object imaged with no
+        Zernike defocus over the pupil (:func:`vcsim.eyes.traced_wavefront.best_focus`)."""
+        return best_focus(self)
+
     @property
     def focus_vergence_d(self) -> float:
-        """Dioptric distance (from the entrance pupil) of the paraxial retina-conjugate plane."""
-        return self.paraxial.focus_vergence_d
+        """:attr:`best_focus_vergence_d` (the meaning of focus for every eye model)."""
+        return self.best_focus_vergence_d
 
     @property
     def focus_mm(self) -> float:
-        """Paraxial retina-conjugate distance from the entrance pupil (``inf``; negative beyond infinity)."""
+        """Best-focus distance from the entrance pupil (``inf``; negative beyond infinity)."""
+        v = self.best_focus_vergence_d
+        return math.inf if v == 0 else 1000.0 / v
+
+    @property
+    def paraxial_focus_mm(self) -> float:
+        """Paraxial retina-conjugate distance from the entrance pupil (where the pupil's centre focuses)."""
         return self.paraxial.focus_mm
 
     @property
@@ -383,7 +470,7 @@ class SchematicEye(Eye):
         return self._accommodation
 
     def at_wavelength(self, nm: float) -> SchematicEye:
-        """The same eye (same accommodation, same geometry) with its media at another wavelength.
+        """The same eye (same accommodation, same geometry, same gaze) with its media at another wavelength.
 
         Parameters
         ----------
@@ -397,8 +484,7 @@ class SchematicEye(Eye):
         if self._rebuild is not None:
             return self._rebuild(nm)
         return SchematicEye(self.system.surfaces, pupil_mm=self.pupil_mm, distance_mm=self.distance_mm,
-                            wavelength_nm=nm, accommodation_d=self._accommodation, name=self.name,
-                            mapping=self.mapping)
+                            wavelength_nm=nm, accommodation_d=self._accommodation, name=self.name, gaze=self.gaze)
 
     def paraxial_summary(self) -> dict[str, float]:
         """First-order figures (mm from the first vertex unless stated)."""
@@ -408,15 +494,16 @@ class SchematicEye(Eye):
                 "back_focal_z": p.back_focal_z, "principal_z": p.principal_z,
                 "principal_image_z": p.principal_image_z, "nodal_z": p.nodal_z,
                 "nodal_image_z": p.nodal_image_z, "entrance_pupil_z": p.entrance_pupil_z,
-                "pupil_magnification": p.pupil_magnification, "stop_radius_mm": self.stop_radius_mm,
-                "image_z": p.image_z, "focus_mm": p.focus_mm, "focus_vergence_d": p.focus_vergence_d,
-                "chief_ray_magnification": self.chief_ray_magnification}
+                "exit_pupil_z": p.exit_pupil_z, "pupil_magnification": p.pupil_magnification,
+                "stop_radius_mm": self.stop_radius_mm, "image_z": p.image_z, "paraxial_focus_mm": p.focus_mm,
+                "paraxial_focus_vergence_d": p.focus_vergence_d}
 
     def describe(self) -> dict:
         """:meth:`Eye.describe` plus the paraxial summary and the surface list."""
         out = super().describe()
         out["name"] = self.name
         out["paraxial"] = self.paraxial_summary()
+        out["paraxial_focus_mm"] = self.paraxial_focus_mm
         n = self.system.indices(self.wavelength_nm) + [None]
         out["surfaces"] = [{"name": s.name, "z_mm": z, "radius_mm": s.radius_mm, "conic": s.conic,
                             "thickness_mm": s.thickness_mm, "index_after": n[i + 1], "is_stop": s.is_stop}

@@ -32,6 +32,8 @@ __all__ = [
     "intersect_conic", "refract",
 ]
 
+NEAR_MM = 100.0   # rays farther than this in front of a surface are moved to this distance before intersecting
+
 FAILURES = {0: "ok", 1: "misses the surface", 2: "is totally internally reflected",
             3: "falls outside the semi-diameter", 4: "is blocked by the aperture stop"}
 
@@ -252,6 +254,9 @@ class Paraxial:
         Nodal points N and N'.
     entrance_pupil_z : float
         Paraxial image of the stop centre in object space.
+    exit_pupil_z : float
+        Paraxial image of the stop centre in image space (where the image-side reference sphere
+        of the wave aberration is centred on the pupil).
     pupil_magnification : float
         Entrance-pupil radius / stop radius.
     image_z : float
@@ -270,6 +275,7 @@ class Paraxial:
     nodal_z: float
     nodal_image_z: float
     entrance_pupil_z: float
+    exit_pupil_z: float
     pupil_magnification: float
     image_z: float
     object_index: float
@@ -368,6 +374,25 @@ class OpticalSystem:
         return n
 
     # -- exact rays ----------------------------------------------------------------------------
+    def rays_to(self, origin, target) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rays from points ``origin`` towards ``target`` ((..., 3) each, system coordinates),
+        started just in front of the first surface: ``(start, unit direction, excess)``, with
+        ``excess`` the object-space leg from the origin to the start less its axial part (the same
+        for every ray from one origin plane), computed without cancellation for far origins."""
+        o, t = np.broadcast_arrays(np.asarray(origin, dtype=float), np.asarray(target, dtype=float))
+        v = t - o
+        if np.any(v[..., 2] <= 0):
+            raise VcsimError("a ray towards the system must travel into it (+z)")
+        first = self.surfaces[0]
+        depth = (1.0 / abs(first.curvature) if first.curvature else 0.0) + 1.0
+        z_start = np.maximum(o[..., 2], self.vertices_z[0] - depth)
+        axial = z_start - o[..., 2]
+        tan2 = (v[..., 0] ** 2 + v[..., 1] ** 2) / v[..., 2] ** 2
+        excess = axial * tan2 / (np.sqrt(1.0 + tan2) + 1.0)           # axial (sec(theta) - 1)
+        unit = v / np.linalg.norm(v, axis=-1, keepdims=True)
+        start = o + v * (axial / v[..., 2])[..., None]
+        return start, unit, excess
+
     def trace(self, ox, oy, oz, dx, dy, dz, wavelength_nm: float, *, stop_radius_mm: float | None = None,
               xp=np) -> TraceResult:
         """Trace rays from origins (object space) to the image surface.
@@ -413,6 +438,11 @@ class OpticalSystem:
         for i, s in enumerate(self.surfaces):
             c, k, zv = s.curvature, s.conic, self.vertices_z[i]
             lz = z - zv
+            # a ray from far away first goes straight to near the vertex: the quadric's terms in
+            # z^2 would otherwise cancel (a display 1e9 mm away: 12 um of defocus from rounding)
+            step = xp.where(lz < -NEAR_MM, (-NEAR_MM - lz) / dz, 0.0)
+            x, y, lz = x + step * dx, y + step * dy, lz + step * dz
+            opl = opl + nidx[i] * step
             t, ok = intersect_conic(x, y, lz, dx, dy, dz, c, k, xp)
             mark(ok, i, 1)
             t = xp.where(ok, t, 0.0)
@@ -471,11 +501,14 @@ class OpticalSystem:
         zh = n0 * (d - 1.0) / c
         zh2 = zi + n1 * (1.0 - a) / c
         (sa, sb), _ = m_stop
+        after = m @ np.linalg.inv(m_stop)                # stop plane -> image vertex
+        exit_pupil_z = zi - n1 * after[0, 1] / after[1, 1] if after[1, 1] != 0 else math.inf
         if sa == 0:
             raise VcsimError("the aperture stop is imaged to infinity in object space")
         return Paraxial(power_d=-1000.0 * c, front_focal_z=n0 * d / c, back_focal_z=zi - n1 * a / c,
                         principal_z=zh, principal_image_z=zh2, nodal_z=zh - (n1 - n0) / c,
                         nodal_image_z=zh2 - (n1 - n0) / c, entrance_pupil_z=n0 * sb / sa,
+                        exit_pupil_z=float(exit_pupil_z),
                         pupil_magnification=1.0 / sa, image_z=zi, object_index=n0, image_index=n1,
                         abcd=(float(a), float(b), float(c), float(d)))
 

@@ -29,9 +29,11 @@ normalised by the pupil area, so that a film pixel's mean is the same integral o
   contract inverted at fixed A). ``dX = dD`` at fixed A, so the weight is 1.
 * ``schematic_eye``: the ray starts on the retina and is traced out of the eye; its (A, X) is where
   the object-space ray crosses the entrance-pupil and display planes. Etendue is conserved, so
-  ``dA dX = (d_o^2 / cos^4 theta_o) n_v^2 |cos theta_q| cos theta_e / (|n_z| r^2) m_c^2 dD de`` (r:
-  retina point q to rear-plane point e; theta_q against the retina normal n, theta_e against the
-  axis; n_v the vitreous index; m_c the chief-ray magnification that maps D to q), and
+  ``dA dX = (d_o^2 / cos^4 theta_o) n_v^2 |cos theta_q| cos theta_e / (|n_z| r^2) |dq/dD| dD de``
+  (r: retina point q to rear-plane point e; theta_q against the retina normal n, theta_e against
+  the axis; n_v the vitreous index; q = the landing of D's real chief ray, the eye's perceived
+  position inverted, :class:`vcsim.eyes.chief_ray.ChiefRayMap`, whose area scale
+  ``|dq/dD| = h'(t) h(t) / (t d_o^2)`` at slope ``t = |D| / d_o``), and
   ``weight = that Jacobian x |bounds| / (pi r_pupil^2)``, 0 for a blocked ray.
 
 Approximations: geometric optics, one wavelength per render (the scene's, the colour channels of a
@@ -50,9 +52,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from vcsim.errors import VcsimError
+from vcsim.eyes.chief_ray import ChiefRayMap
 from vcsim.eyes.surfaces import conic_normal, intersect_conic, refract
 
-__all__ = ["EXIT_PUPIL_BINS", "PLUGINS", "EyeOptics", "exit_pupil_bounds", "real_iris_radius", "register",
+__all__ = ["EXIT_PUPIL_BINS", "PLUGINS", "EyeOptics", "exit_pupil_bounds", "register",
            "trace_out_of_eye"]
 
 PLUGINS = ("zernike_eye", "schematic_eye")
@@ -71,9 +74,9 @@ class EyeOptics:
 
     ``index[i]`` is the medium in front of surface i (``index[0]`` object space, ``index[-1]`` the
     vitreous); the last surface is the retina. ``iris_radius_mm`` is the stop's radius as the
-    sensor uses it (see :func:`real_iris_radius`); ``rear_z`` the plane of the exit-pupil bounds
-    (the last refracting vertex); ``magnification`` the paraxial chief-ray magnification m_c from
-    the display plane to the retina.
+    sensor uses it (the eye's real iris, :attr:`vcsim.eyes.SchematicEye.iris_radius_mm`); ``rear_z``
+    the plane of the exit-pupil bounds (the last refracting vertex); ``chief`` the eye's chief-ray
+    mapping between perceived points and retinal points.
     """
 
     curvature: tuple[float, ...]
@@ -85,7 +88,7 @@ class EyeOptics:
     iris_radius_mm: float
     rear_z: float
     entrance_pupil_z: float
-    magnification: float
+    chief: ChiefRayMap
     distance_mm: float
     pupil_radius_mm: float
 
@@ -96,7 +99,10 @@ class EyeOptics:
         if system.stop_index is None:
             raise VcsimError(f"{eye.name}: the schematic eye sensor needs an aperture stop (is_stop)")
         surfaces = system.surfaces
-        iris = real_iris_radius(eye) if iris_radius_mm is None else float(iris_radius_mm)
+        if eye.gaze.turned:
+            raise VcsimError(f"{eye.name}: the schematic_eye sensor renders an eye looking straight at the "
+                             "display (a turned eye: use hole sampling, --estimator holes)")
+        iris = eye.iris_radius_mm if iris_radius_mm is None else float(iris_radius_mm)
         return cls(curvature=tuple(float(s.curvature) for s in surfaces),
                    conic=tuple(float(s.conic) for s in surfaces),
                    vertex_z=tuple(float(z) for z in system.vertices_z),
@@ -104,38 +110,15 @@ class EyeOptics:
                    semi_diameter=tuple(float(s.semi_diameter_mm) for s in surfaces),
                    stop=int(system.stop_index), iris_radius_mm=iris,
                    rear_z=float(system.vertices_z[-2]), entrance_pupil_z=float(eye.entrance_pupil_z),
-                   magnification=float(eye.chief_ray_magnification), distance_mm=float(eye.distance_mm),
+                   chief=eye.chief_rays, distance_mm=float(eye.distance_mm),
                    pupil_radius_mm=float(eye.pupil_radius_mm))
-
-
-def real_iris_radius(eye) -> float:
-    """The iris radius at which the real on-axis bundle from the display fills the model's pupil.
-
-    The model's pupil is the paraxial entrance pupil of diameter ``pupil_mm`` (rays are aimed at it
-    without iris clipping, :class:`vcsim.eyes.SchematicEye`); the iris sized paraxially,
-    ``pupil_radius / m_p``, is crossed by the real rim ray at a larger radius (the cornea's pupil
-    aberration: 1.7 % for the Navarro eye at 6 mm), so it would cut 3 % of the model's light. Sized
-    by the real rim ray of the on-axis display point instead, the iris passes exactly the model's
-    pupil on axis and differs from it off axis only by the field dependence of that aberration.
-    """
-    from vcsim.eyes.surfaces import OpticalSystem
-    system = eye.system
-    if system.stop_index == 0:                 # the stop in front (a camera): it is the entrance pupil
-        return float(eye.pupil_radius_mm)
-    upto = OpticalSystem(list(system.surfaces[:system.stop_index + 1]), system.object_material)
-    r, ze, d = eye.pupil_radius_mm, eye.entrance_pupil_z, eye.distance_mm
-    tr = upto.trace(np.zeros(1), np.zeros(1), np.full(1, ze - d), np.full(1, r), np.zeros(1), np.full(1, d),
-                    eye.wavelength_nm)
-    if not bool(tr.valid[0]):
-        raise VcsimError(f"{eye.name}: the rim ray of the {eye.pupil_mm:g} mm pupil does not reach the iris")
-    return float(math.hypot(float(tr.x[0]), float(tr.y[0])))
 
 
 def _abs(v, xp):
     return xp.where(v < 0.0, -v, v)
 
 
-def trace_out_of_eye(optics: EyeOptics, qx, qy, ex, ey, xp=np):
+def trace_out_of_eye(optics: EyeOptics, qx, qy, ex, ey, xp=np, area_scale=1.0):
     """Rays from retina points towards rear-plane points, traced out of the eye into object space.
 
     Parameters
@@ -147,6 +130,8 @@ def trace_out_of_eye(optics: EyeOptics, qx, qy, ex, ey, xp=np):
         Points on the plane ``z = optics.rear_z`` the ray starts towards (inside the vitreous).
     xp : module, optional
         Array module with ``sqrt`` and ``where`` (NumPy, or :func:`vcsim.eyes.surfaces.drjit_namespace`).
+    area_scale : array, optional
+        ``d_o^2 |dq/dD|`` of each retina point (:meth:`vcsim.eyes.chief_ray.ChiefRayMap.area_scale`).
 
     Returns
     -------
@@ -155,7 +140,7 @@ def trace_out_of_eye(optics: EyeOptics, qx, qy, ex, ey, xp=np):
         unit direction in object space (dz < 0: towards the display), whether it got out (no missed
         surface, no total internal reflection, inside every semi-diameter and the iris), and
         ``|d(A, X) / d(D, e)|`` (module docstring; 0 where not valid), with A, X the ray's crossings
-        of the entrance-pupil and display planes and D = q / m_c its perceived point.
+        of the entrance-pupil and display planes and D its perceived point.
     """
     c, k, zv = optics.curvature[-1], optics.conic[-1], optics.vertex_z[-1]
     r2 = qx * qx + qy * qy
@@ -190,7 +175,7 @@ def trace_out_of_eye(optics: EyeOptics, qx, qy, ex, ey, xp=np):
             valid = valid & ok
     n_o = optics.index[0]
     cos4 = (dz * dz) * (dz * dz)
-    scale = (optics.magnification * optics.distance_mm) ** 2 / (n_o * n_o)
+    scale = area_scale / (n_o * n_o)
     jacobian = xp.where(valid & (cos4 > 0.0), scale * image_side / xp.where(cos4 > 0.0, cos4, 1.0), 0.0)
     return x, y, -z, dx, dy, -dz, valid, jacobian
 
@@ -333,7 +318,7 @@ SCHEMATIC_DOC = """Schematic eye (:monosp:`schematic_eye`)
  * - iris_radius
    - |float|
    - The iris (stop) radius (mm). Default: sized so that the real on-axis bundle from the display
-     fills the entrance pupil (:func:`vcsim.render.sensors.real_iris_radius`).
+     fills the entrance pupil (:attr:`vcsim.eyes.SchematicEye.iris_radius_mm`).
  * - pupil_bins
    - |int|
    - Radial bins of the precomputed exit-pupil bounds (default 16).
@@ -342,7 +327,7 @@ SCHEMATIC_DOC = """Schematic eye (:monosp:`schematic_eye`)
    - As ``zernike_eye``.
 
 Real rays through the exact conic surfaces of :class:`vcsim.eyes.SchematicEye`, from the retina out:
-the film sample gives the perceived point D and the retina point q = m_c D (paraxial mapping); the
+the film sample gives the perceived point D and the retina point q its chief ray lands on; the
 aperture sample a point in the exit-pupil bounds of q's radial bin on the rear plane (pbrt's
 realistic camera); the ray q -> that point is refracted surface by surface, the iris stops it
 (weight 0, as a miss, total internal reflection or a semi-diameter), and it leaves the cornea
@@ -444,7 +429,8 @@ def _zernike_class(mi, dr, base):
 
 def _schematic_tables(sensor, mi, dr) -> None:
     """The schematic sensor's exit-pupil bounds per radial bin, as opaque Dr.Jit arrays."""
-    sensor.rho_max = abs(sensor.optics.magnification) * math.hypot(sensor.half_x, sensor.half_y)
+    corner = math.hypot(sensor.half_x, sensor.half_y) / sensor.distance
+    sensor.rho_max = float(sensor.optics.chief.retina_radius(corner))
     table = exit_pupil_bounds(sensor.optics, sensor.rho_max, sensor.bins)
     sensor.bounds = table
     area = (table[:, 1] - table[:, 0]) * (table[:, 3] - table[:, 2])
@@ -485,10 +471,12 @@ def _schematic_class(mi, dr, base):
 
         def sample_ray(self, time, sample1, sample2, sample3, active=True):
             o = self.optics
-            # ---- film sample -> perceived point D -> retina point q = m_c D ----
+            # ---- film sample -> perceived point D -> the landing q of D's chief ray ----
             dx, dy = _perceived_point(self, sample2)
-            qx, qy = dx * o.magnification, dy * o.magnification
+            tx, ty = dx / o.distance_mm, dy / o.distance_mm
+            qx, qy = o.chief.to_retina(tx, ty, dr)
             rho = dr.sqrt(qx * qx + qy * qy)
+            area = o.chief.area_scale(dr.sqrt(tx * tx + ty * ty), dr)
             # ---- aperture sample -> a point in the exit-pupil bounds of q's bin, rotated to q ----
             index = mi.UInt32(dr.minimum(rho * (self.bins / self.rho_max), self.bins - 1))
             x0, wx, y0, wy, scale = (dr.gather(mi.Float, v, index) for v in self._table)
@@ -498,7 +486,7 @@ def _schematic_class(mi, dr, base):
             sin = dr.select(safe, qy / dr.select(safe, rho, 1.0), 0.0)
             ex, ey = cos * bx - sin * by, sin * bx + cos * by
             # ---- retina -> surfaces -> air; blocked rays weigh 0 ----
-            px, py, pz, ux, uy, uz, valid, jacobian = trace_out_of_eye(o, qx, qy, ex, ey, xp)
+            px, py, pz, ux, uy, uz, valid, jacobian = trace_out_of_eye(o, qx, qy, ex, ey, xp, area)
             valid = valid & active
             weight = dr.select(valid, jacobian * scale, 0.0)
             # ---- to the world (local: x = -display x, z = z_E - z_eye towards the display) ----
