@@ -14,7 +14,7 @@ def small_config(pinholes: int = 20, *overrides: str):
 
 
 def monte_carlo_perceived(cfg, pattern, samples_per_hole: int = 2**16, seed: int = 0, landing=None,
-                          isoplanatic: bool = True):
+                          isoplanatic: bool = True, pupil_scale: float = 1.0, pupil_centre=(0.0, 0.0, None)):
     """Forward-traced randomised-QMC estimate of the perceived image, written from the contract.
 
     For every pinhole: pupil points uniform on the disk, hole points uniform on the hole; the
@@ -23,7 +23,9 @@ def monte_carlo_perceived(cfg, pattern, samples_per_hole: int = 2**16, seed: int
     model's ``landing`` (:meth:`vcsim.eyes.Eye.landing`) at P = E + landing(A - E, X - E);
     ``isoplanatic``: that landing is X + landing(A - E, 0) (thin lens, Zernike eye), evaluated once
     for all pinholes. Each hole's samples weigh 1/N, so a cell's value is its mean over
-    (pupil x hole), summed over holes.
+    (pupil x hole), summed over holes. ``pupil_scale`` > 1 samples a disk that much wider (a
+    landing that is NaN outside an eye's real pupil then finds all of it; the estimate is scaled by
+    the wider disk's area); ``pupil_centre`` (x, y, distance) moves the pupil (a turned eye's) from E.
     """
     p, k = cfg.panel.pitch_mm, cfg.mask.pixels_per_pinhole
     kp, s, a = k * p, cfg.mask.pinhole_size_mm, cfg.eye.pupil_mm
@@ -33,8 +35,11 @@ def monte_carlo_perceived(cfg, pattern, samples_per_hole: int = 2**16, seed: int
     g, n = cfg.spacer.gap_mm, cfg.spacer.index
     eye = np.array([cfg.eye.offset_x_mm, cfg.eye.offset_y_mm])
     u = qmc.Sobol(4, scramble=True, seed=seed).random(samples_per_hole)
-    rho, phi = a / 2 * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
+    rho, phi = pupil_scale * a / 2 * np.sqrt(u[:, 0]), 2 * np.pi * u[:, 1]
     rel = np.stack([rho * np.cos(phi), rho * np.sin(phi)], axis=1)      # A - E
+    eye_axis = eye
+    eye = eye + np.asarray(pupil_centre[:2], dtype=float)
+    d_o = d_o if pupil_centre[2] is None else float(pupil_centre[2])
     pupil = eye + rel
     if cfg.mask.pinhole_shape == "square":
         xi = (u[:, 2:] - 0.5) * s
@@ -58,7 +63,7 @@ def monte_carlo_perceived(cfg, pattern, samples_per_hole: int = 2**16, seed: int
             tan_out = sin_in / np.sqrt(1 - sin_in**2)
             unit = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
             land = x + unit * (g * tan_out)[:, None]
-            seen = x + offset if landing is None or isoplanatic else eye + landing(rel, x - eye)
+            seen = x + offset if landing is None or isoplanatic else eye_axis + landing(rel, x - eye_axis)
             fx, fy = (land[:, 0] + W / 2) / p, (H / 2 - land[:, 1]) / p
             px, py = np.floor(fx).astype(int), np.floor(fy).astype(int)
             with np.errstate(invalid="ignore"):             # a traced eye's failed rays are NaN: unseen
@@ -71,4 +76,4 @@ def monte_carlo_perceived(cfg, pattern, samples_per_hole: int = 2**16, seed: int
                    & (np.abs(fy - py - 0.5) <= half_emit))
             value = flat_pattern[py[ok] * k * w + px[ok]]
             out += np.bincount(cy[ok] * w + cx[ok], weights=value, minlength=h * w) / samples_per_hole
-    return out.reshape(h, w) / cfg.panel.fill_factor
+    return out.reshape(h, w) * pupil_scale ** 2 / cfg.panel.fill_factor

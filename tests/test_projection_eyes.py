@@ -135,7 +135,7 @@ def schematic_reduced_landing(cfg):
     """The reduced (isoplanatic) schematic eye built from vcsim.eyes alone: the Zernike eye of its
     on-axis wavefront (66 OSA terms, defocus relative to the display included)."""
     traced = eye_model(cfg.eye)
-    return ZernikeEye(traced.pupil_mm, traced.distance_mm, zernike_um=traced.zernike_um(66)).landing
+    return ZernikeEye(traced.pupil_mm, traced.distance_mm, zernike_um=traced.landing_zernike_um(66)).landing
 
 
 MC_CASES = {   # (config, the eye whose landing the Monte Carlo asks)
@@ -144,7 +144,7 @@ MC_CASES = {   # (config, the eye whose landing the Monte Carlo asks)
     "oblique astigmatism c(2,-2) 0.5 um": lambda: zernike_config(20, {3: 0.5}),
     "spherical c(4,0) 0.3 um + defocus 0.5 um": lambda: zernike_config(20, {4: 0.5, 12: 0.3}),
     "random 3rd-5th order, RMS 0.25 um": lambda: zernike_config(20, hoa_mixture(0.25)),
-    "Navarro eye, reduced model": lambda: small_config(20, "eye.model=schematic"),
+    "Navarro eye, reduced model": lambda: small_config(20, "eye.model=schematic", 'eye.field="on-axis"'),
 }
 
 
@@ -181,8 +181,8 @@ COMA_SPHERICAL = ("eye.focus_mm=270", "eye.model=zernike", "eye.zernike_um=[0,0,
 @pytest.mark.parametrize("overrides", [
     COMA_SPHERICAL,                                # little defocus: the blur is mostly the aberration's
     COMA_SPHERICAL + ("spacer.index=1.49", "eye.offset_x_mm=7", "eye.offset_y_mm=5"),
-    ("eye.model=schematic",),
-    ("eye.model=schematic", "eye.accommodation_d=0", "eye.pupil_mm=7"),
+    ("eye.model=schematic", 'eye.field="on-axis"'),
+    ("eye.model=schematic", 'eye.field="on-axis"', "eye.accommodation_d=0", "eye.pupil_mm=7"),
 ], ids=["coma+spherical", "coma+spherical, acrylic, off-axis", "navarro", "navarro relaxed, 7 mm"])
 def test_all_ones_pattern_is_one_in_the_interior(overrides):
     cfg = small_config(28, *overrides)
@@ -207,7 +207,7 @@ def test_default_quadrature_is_converged_for_an_aberrated_eye():
 
 
 def test_schematic_eye_is_reduced_to_its_on_axis_wavefront():
-    cfg = small_config(12, "eye.model=schematic")
+    cfg = small_config(12, "eye.model=schematic", 'eye.field="on-axis"')
     traced, red = eye_model(cfg.eye), build_hardware(cfg).reduced
     assert red.field == "ignored" and "field dependence" in red.note
     P = LightFieldProjection(cfg)

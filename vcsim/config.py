@@ -119,6 +119,13 @@ class EyeConfig:
 
     ``wavelength_nm`` is the light's (default 555 nm); ``chromatic`` gives each colour channel the
     eye at its primary's wavelength (``panel.primaries_nm``).
+
+    A schematic eye is also: ``field`` -- how the projection models it, ``"traced"`` (default: its
+    landing traced across the whole display, :mod:`vcsim.projection.field_tables`) or ``"on-axis"``
+    (reduced to its on-axis wavefront, :mod:`vcsim.eyes.reduced`); ``gaze_deg = [x, y]`` or
+    ``fixation_mm = [x, y]`` (a display point, relative to the unturned axis) -- the eye turned about
+    its centre of rotation ``rotation_centre_mm`` behind the cornea (default 13.5,
+    :mod:`vcsim.eyes.gaze`).
     """
 
     pupil_mm: float
@@ -134,6 +141,10 @@ class EyeConfig:
     wavelength_nm: float = 555.0
     chromatic: bool = False
     surface: tuple = ()
+    field: str | None = None
+    gaze_deg: tuple[float, ...] | None = None
+    fixation_mm: tuple[float, ...] | None = None
+    rotation_centre_mm: float | None = None
 
     @property
     def prescription_d(self) -> float:
@@ -236,11 +247,13 @@ _SECTIONS = {"panel": PanelConfig, "mask": MaskConfig, "spacer": SpacerConfig, "
              "optics": OpticsConfig}
 _OPTIONAL_SECTIONS = {"optics"}
 _INT_FIELDS = {"width_px", "height_px", "pixels_per_pinhole"}
-_STR_FIELDS = {"pinhole_shape", "subpixels", "model", "diffraction"}
+_STR_FIELDS = {"pinhole_shape", "subpixels", "model", "diffraction", "field"}
 _BOOL_FIELDS = {"chromatic"}
-_LIST_FIELDS = {"zernike_um": MAX_ZERNIKE_TERMS, "primaries_nm": 3}
+_LIST_FIELDS = {"zernike_um": MAX_ZERNIKE_TERMS, "primaries_nm": 3, "gaze_deg": 2, "fixation_mm": 2}
 _MODEL_KEYS = {"zernike": ("zernike_um", "cylinder_d", "axis_deg"),     # keys only these models take
-               "schematic": ("accommodation_d", "surface")}
+               "schematic": ("accommodation_d", "surface", "field", "gaze_deg", "fixation_mm",
+                             "rotation_centre_mm")}
+FIELD_MODES = ("traced", "on-axis")
 _SURFACE_KEYS = {"radius_mm", "conic", "thickness_mm", "index", "material", "is_stop", "semi_diameter_mm",
                  "name"}
 _TOP_KEYS = {"name", "description"}
@@ -537,6 +550,15 @@ def _validate_eye(cfg: DisplayConfig) -> None:
     if e.model != "schematic":
         _require(e.accommodation_d is None, f"eye.accommodation_d applies to the schematic model, not {e.model!r}")
         _require(not e.surface, f"eye.surface applies to the schematic model, not {e.model!r}")
+        for key in ("field", "gaze_deg", "fixation_mm", "rotation_centre_mm"):
+            _require(getattr(e, key) is None, f"eye.{key} applies to a schematic eye, not {e.model!r} (the "
+                     f"{e.model} eye is the same at every field point: it has no field to trace or turn in)")
+    else:
+        _require(e.field is None or e.field in FIELD_MODES,
+                 f"eye.field must be one of {', '.join(repr(m) for m in FIELD_MODES)} (got {e.field!r})")
+        _require(e.gaze_deg is None or e.fixation_mm is None, "give eye.gaze_deg or eye.fixation_mm, not both")
+        for key in ("gaze_deg", "fixation_mm"):
+            _require(getattr(e, key) is None or len(getattr(e, key)) == 2, f"eye.{key} takes two numbers, [x, y]")
         _require(abs(e.prescription_d) <= MAX_REFRACTION_D,
                  f"eye.focus_mm = {e.focus_mm:g} mm at eye.distance_mm = {e.distance_mm:g} is {e.prescription_d:.4g} D "
                  f"out of focus, beyond +-{MAX_REFRACTION_D:g} D: no eye or lens is")

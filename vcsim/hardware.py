@@ -26,6 +26,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from vcsim.config import (
     DisplayConfig,
     MaskConfig,
@@ -38,6 +40,7 @@ from vcsim.config import (
 from vcsim.errors import VcsimError
 from vcsim.eyes.base import Eye
 from vcsim.eyes.build import eye_model
+from vcsim.eyes.field import FieldLanding
 from vcsim.eyes.reduced import ReducedEye, reduced_eye
 
 CONVENTIONAL_GAP_MM = 1e-3   # 1 um, the smallest gap a config holds: it shifts a landing point by < 0.2 um
@@ -92,6 +95,63 @@ class Hardware:
         """The eye in the isoplanatic form the analytic operator integrates; None for the thin
         lens, which it integrates as it is."""
         return None if self.cfg.eye.model == "thin-lens" else reduced_eye(self.eye)
+
+    @property
+    def field(self) -> str | None:
+        """How the projection follows a schematic eye across the field: ``"traced"`` (its landing
+        traced at every pinhole) or ``"on-axis"`` (its isoplanatic reduction); None for the
+        isoplanatic models (thin lens, Zernike), which are the same everywhere."""
+        if self.cfg.eye.model != "schematic":
+            return None
+        return self.cfg.eye.field or "traced"
+
+    @property
+    def field_landing(self) -> FieldLanding | None:
+        """The traced eye's landing and real pupil over the display's pinholes
+        (:class:`vcsim.eyes.field.FieldLanding`), built once; None unless :attr:`field` is traced."""
+        if self.field != "traced":
+            return None
+        cfg = self.cfg
+        kp = cfg.pinhole_pitch_mm
+        half_x, half_y = cfg.width_mm / 2 - kp / 2, cfg.height_mm / 2 - kp / 2
+        ox, oy = cfg.eye.offset_x_mm, cfg.eye.offset_y_mm
+        return self._variant("field", lambda: FieldLanding(self.eye, (-half_x - ox, half_x - ox),
+                                                           (-half_y - oy, half_y - oy)))
+
+    @property
+    def pupil_centre_mm(self) -> tuple[float, float, float]:
+        """(x, y) of the entrance pupil's centre on the display's axes and its distance from the
+        display: the configured offsets and distance, moved by a turned schematic eye's rotation."""
+        e = self.cfg.eye
+        if e.model != "schematic":
+            return e.offset_x_mm, e.offset_y_mm, e.distance_mm
+        ex, ey, d = self.eye.pupil_position_mm
+        return e.offset_x_mm + ex, e.offset_y_mm + ey, d
+
+    @property
+    def pupil_sampling(self) -> float:
+        """How much wider than the model's pupil a renderer samples the pupil plane: 1, or for a
+        schematic eye the reach of its real pupil (:meth:`vcsim.eyes.SchematicEye.real_pupils`) over
+        the display's corners, edge midpoints and centre, which its real iris then stops."""
+        if self.cfg.eye.model != "schematic":
+            return 1.0
+        cfg = self.cfg
+        xs = np.array([-1.0, 0.0, 1.0]) * cfg.width_mm / 2 - cfg.eye.offset_x_mm
+        ys = np.array([-1.0, 0.0, 1.0]) * cfg.height_mm / 2 - cfg.eye.offset_y_mm
+        points = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+        reach = max(r.extent for r in self._variant("real pupils", lambda: self.eye.real_pupils(points)))
+        return max(1.0, reach / self.eye.pupil_radius_mm * 1.002)
+
+    @property
+    def blur_radius_mm(self) -> tuple[float, float]:
+        """(x, y): the largest perceived offset of a ray from its display point -- the thin lens's
+        ``a |1 - d_o/d_f| / 2``, the reduced eye's, or for a traced eye the largest over the display."""
+        if self.cfg.eye.model == "thin-lens":
+            r = self.cfg.eye.pupil_mm * abs(self.eye.blur_factor) / 2
+            return r, r
+        if self.field == "traced":
+            return self.field_landing.blur_radius_mm
+        return self.reduced.blur_radius_mm
 
     # ---- variants: asked of it, never rebuilt from a configuration ----------------------------
     def _variant(self, key, make) -> Hardware:

@@ -1,10 +1,11 @@
 """``vcsim bench eye``: each eye model's cost and accuracy.
 
-For the thin lens, a Zernike eye with higher-order aberrations and the schematic (Navarro) eye,
-on the same display: the analytic operator's build and the Eq. 7.4 solve (medians, full size);
-on a crop, each render estimator's relative noise on a white pattern at three sample counts,
-fitted to the rays per cell (and seconds) that reach 1 %; and the analytic (for the schematic
-eye: reduced, isoplanatic) model's error against a high-sample render through the exact eye.
+For the thin lens, a Zernike eye with higher-order aberrations and the schematic (Navarro) eye --
+solved with its on-axis reduction and traced across the field -- on the same display: the
+analytic operator's build and the Eq. 7.4 solve (medians, full size); on a crop, each render
+estimator's relative noise on a white pattern at three sample counts, fitted to the rays per
+cell (and seconds) that reach 1 %; and the analytic model's error against a high-sample render
+through the exact eye.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from vcsim.projection import judged_cells, projection_for
 EYE_MODELS = {
     "thin-lens": [],
     "zernike": ["eye.model=zernike", "eye.zernike_um=[0, 0, 0, 0, 0, 0, 0, 0.3, 0, 0, 0, 0, 0.2]"],
-    "schematic": ["eye.model=schematic"],
+    "schematic, on-axis": ["eye.model=schematic", 'eye.field="on-axis"'],
+    "schematic, traced": ["eye.model=schematic", 'eye.field="traced"'],
 }
 
 

@@ -7,6 +7,7 @@ from collections.abc import Mapping
 
 from vcsim.errors import VcsimError
 from vcsim.eyes.base import Eye
+from vcsim.eyes.gaze import ROTATION_CENTRE_MM, Gaze
 from vcsim.eyes.navarro import navarro_eye
 from vcsim.eyes.schematic import SchematicEye
 from vcsim.eyes.thinlens import ThinLensEye
@@ -45,13 +46,24 @@ def make_eye(model: str, **params) -> Eye:
         if model == "zernike":
             return ZernikeEye(**params)
         if model == "schematic":
+            pose = {key: params.pop(key) for key in ("gaze_deg", "fixation_mm", "rotation_centre_mm") if key in params}
             if "surfaces" in params:
                 rows = params.pop("surfaces")
-                return SchematicEye.from_table(rows, **params)
-            return navarro_eye(**params)
+                return _posed(lambda gaze: SchematicEye.from_table(rows, gaze=gaze, **params), **pose)
+            return _posed(lambda gaze: navarro_eye(gaze=gaze, **params), **pose)
     except TypeError as exc:
         raise VcsimError(f"eye model {model!r}: {exc}") from None
     raise VcsimError(f"unknown eye model {model!r} (one of {', '.join(MODELS)})")
+
+
+def _posed(build, gaze_deg=None, fixation_mm=None, rotation_centre_mm=None) -> SchematicEye:
+    """A schematic eye built by ``build(gaze)``, turned by ``gaze_deg`` or to fixate the display point
+    ``fixation_mm`` (relative to the unturned axis; the display's depth from the eye first)."""
+    centre = ROTATION_CENTRE_MM if rotation_centre_mm is None else float(rotation_centre_mm)
+    if fixation_mm is not None:
+        upright = build(Gaze(centre_z=centre))
+        return build(Gaze.fixating(*fixation_mm, upright.display_z, centre))
+    return build(Gaze(*(gaze_deg or (0.0, 0.0)), centre_z=centre))
 
 
 def eye_spec(section) -> tuple[str, dict]:
@@ -67,10 +79,11 @@ def eye_spec(section) -> tuple[str, dict]:
     if model == "zernike":
         return model, {**common, "focus_mm": get("focus_mm"), "zernike_um": tuple(get("zernike_um", ())),
                        "cylinder_d": get("cylinder_d", 0.0), "axis_deg": get("axis_deg") or 0.0, "reference_nm": nm}
+    pose = {key: get(key) for key in ("gaze_deg", "fixation_mm", "rotation_centre_mm") if get(key) is not None}
     if get("surface"):
         return model, {**common, "surfaces": [dict(row) for row in get("surface")], "wavelength_nm": nm,
-                       "focus_mm": get("focus_mm")}
-    return model, {**common, "accommodation_d": get("accommodation_d"), "wavelength_nm": nm}
+                       "focus_mm": get("focus_mm"), **pose}
+    return model, {**common, "accommodation_d": get("accommodation_d"), "wavelength_nm": nm, **pose}
 
 
 _BUILT: dict[str, Eye] = {}         # the eyes built so far (the most recent MEMORY), by their parameters

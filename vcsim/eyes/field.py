@@ -12,11 +12,8 @@ cubic splines. Both fits are checked when built: against exact traces at points 
 nodes, an offset that misses by more than :data:`TOLERANCE_MM` is refused (measured for the Navarro
 eye on the iPod: 0.03 um at most).
 
-**Pupil.** The rays from H that pass the real iris (:attr:`vcsim.eyes.SchematicEye.iris_radius_mm`)
-cross the pupil plane in a region that is the model's disk on the axis and, off it, a disk moved,
-grown and squeezed by the cornea's pupil aberration (Navarro eye, 8.5 deg: 0.39 % more area, the
-centre 17 um towards the axis, 0.1 % elliptical). :meth:`FieldLanding.pupil` fits an ellipse to
-its traced rim (48 directions); :func:`ellipse_rect_area` gives the pupil cells' weights.
+**Pupil.** The rays from H that pass the real iris cross the pupil plane in the real pupil
+(:meth:`vcsim.eyes.SchematicEye.real_pupils`, an ellipse: :mod:`vcsim.eyes.pupil`).
 
 Approximations: geometric optics; between field nodes the landing is a cubic spline (smooth
 eyes); the real pupil an ellipse (its traced rim deviates from the fit by < 1 um).
@@ -24,82 +21,24 @@ eyes); the real pupil an ellipse (its traced rim deviates from the fit by < 1 um
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
 from vcsim.errors import VcsimError
 from vcsim.eyes import zernike as zk
+from vcsim.eyes.pupil import PupilRegion
 from vcsim.eyes.traced_wavefront import pupil_grid
 from vcsim.util import memory
 
-__all__ = ["FIT_MARGIN", "GRID_MM", "FieldLanding", "PupilRegion", "ellipse_rect_area"]
+__all__ = ["FIT_MARGIN", "GRID_MM", "FieldLanding"]
 
 FIT_MARGIN = 1.03       # the landing is fitted over this many pupil radii
-GRID_MM = 4.0           # field nodes (on the display) at most this far apart
-TERMS = 66              # OSA terms per component (radial order <= 10)
+GRID_MM = 8.0           # field nodes (on the display) at most this far apart
+TERMS = 45              # OSA terms per component (radial order <= 8)
 TOLERANCE_MM = 2e-4     # largest miss of the fitted landing against the exact trace
-RIM_DIRECTIONS = 48
-
-
-@dataclass(frozen=True)
-class PupilRegion:
-    """An ellipse on the pupil plane (mm, relative to the pupil centre): centre, semi-axes and the
-    angle (radians) of the first axis from x."""
-
-    cx: float
-    cy: float
-    a: float
-    b: float
-    angle: float
-
-    @property
-    def area(self) -> float:
-        return math.pi * self.a * self.b
-
-    @property
-    def extent(self) -> float:
-        """The largest distance of the region from the pupil centre."""
-        return math.hypot(self.cx, self.cy) + max(self.a, self.b)
-
-
-def ellipse_rect_area(region: PupilRegion, x_edges: np.ndarray, y_edges: np.ndarray) -> np.ndarray:
-    """(len(x_edges) - 1, len(y_edges) - 1) areas of the ellipse within each rectangle of the grid,
-    exactly: the map that takes the ellipse to the unit circle takes each rectangle to a
-    parallelogram, whose overlap with the circle is the signed sum over its edges of the circle's
-    overlap with the triangle (centre, edge) -- a triangle where the edge is inside, sectors where
-    it is outside."""
-    c, s = math.cos(region.angle), math.sin(region.angle)
-
-    def to_circle(x, y):
-        u, v = x - region.cx, y - region.cy
-        return (c * u + s * v) / region.a, (-s * u + c * v) / region.b
-    x0, x1 = x_edges[:-1, None], x_edges[1:, None]
-    y0, y1 = y_edges[None, :-1], y_edges[None, 1:]
-    corners = [to_circle(*np.broadcast_arrays(x, y)) for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1))]
-    area = sum(_triangle_in_unit_circle(*corners[k], *corners[(k + 1) % 4]) for k in range(4))
-    return np.abs(area) * region.a * region.b
-
-
-def _triangle_in_unit_circle(ax, ay, bx, by):
-    """Signed area of the unit circle within the triangle (origin, A, B)."""
-    dx, dy = bx - ax, by - ay
-    qa = dx * dx + dy * dy
-    qb = ax * dx + ay * dy
-    qc = ax * ax + ay * ay - 1.0
-    disc = qb * qb - qa * qc
-    root = np.sqrt(np.maximum(disc, 0.0))
-    safe = np.where(qa > 0, qa, 1.0)
-    t1 = np.where(disc > 0, (-qb - root) / safe, 0.0)
-    t2 = np.where(disc > 0, (-qb + root) / safe, 0.0)
-    ta, tb = np.clip(t1, 0.0, 1.0), np.clip(t2, 0.0, 1.0)
-    px, py, qx, qy = ax + ta * dx, ay + ta * dy, ax + tb * dx, ay + tb * dy
-
-    def sector(ux, uy, vx, vy):
-        return 0.5 * np.arctan2(ux * vy - uy * vx, ux * vx + uy * vy)
-    return sector(ax, ay, px, py) + 0.5 * (px * qy - py * qx) + sector(qx, qy, bx, by)
 
 
 class FieldLanding:
@@ -146,12 +85,28 @@ class FieldLanding:
     def coefficients(self, field_xy) -> np.ndarray:
         """(F, 2, TERMS) interpolated coefficients at display points (F, 2)."""
         f = np.asarray(field_xy, dtype=float).reshape(-1, 2)
-        return self._interpolate(f).reshape(-1, 2, TERMS)
+        lo = np.array([n[0] for n in self.nodes])
+        hi = np.array([n[-1] for n in self.nodes])
+        if np.any(f < lo - 1e-6) or np.any(f > hi + 1e-6):
+            raise VcsimError(f"{self.eye.name} eye: a display point lies outside the field its landing was traced "
+                             f"over ({lo[0]:.4g}..{hi[0]:.4g} x {lo[1]:.4g}..{hi[1]:.4g} mm)")
+        return self._interpolate(np.clip(f, lo, hi)).reshape(-1, 2, TERMS)
 
     def offset(self, pupil_xy, field_xy) -> np.ndarray:
         """``P(A, H) - H`` (F, M, 2) for pupil points (M, 2) and display points (F, 2) (mm)."""
         basis = self._basis(np.asarray(pupil_xy, dtype=float).reshape(-1, 2))
         return np.einsum("fct,tm->fmc", self.coefficients(field_xy), basis, optimize=True)
+
+    @functools.cached_property
+    def blur_radius_mm(self) -> tuple[float, float]:
+        """(x, y): the largest ``|s_x|``, ``|s_y|`` over the field nodes and the fitted disk (2 %
+        added for the spaces between the samples)."""
+        r = self.radius * np.sqrt(np.linspace(0.0, 1.0, 17))[:, None]
+        t = np.linspace(0.0, 2 * np.pi, 73)[None, :]
+        pupil = np.stack([r * np.cos(t), r * np.sin(t)], axis=-1).reshape(-1, 2)
+        hx, hy = np.meshgrid(*self.nodes, indexing="ij")
+        largest = np.abs(self.offset(pupil, np.stack([hx.ravel(), hy.ravel()], axis=-1))).max(axis=(0, 1))
+        return float(largest[0]) * 1.02, float(largest[1]) * 1.02
 
     def check(self, samples: int = 24) -> float:
         """Largest miss (mm) of :meth:`offset` against the exact trace at field points between the
@@ -171,39 +126,10 @@ class FieldLanding:
         self.miss_mm = miss
         return miss
 
+    def pupils(self, field_xy) -> list[PupilRegion]:
+        """The real pupil seen from each display point (:meth:`vcsim.eyes.SchematicEye.real_pupils`)."""
+        return self.eye.real_pupils(field_xy)
+
     def pupil(self, field_xy) -> PupilRegion:
-        """The real pupil seen from display point ``field_xy``: the ellipse fitted to the rim of the
-        rays that pass the real iris."""
-        eye, r = self.eye, self.eye.pupil_radius_mm
-        phi = 2 * np.pi * np.arange(RIM_DIRECTIONS) / RIM_DIRECTIONS
-        rho = r * np.linspace(0.96, 1.04, 17)
-        a = rho[None, :, None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)[:, None, :]
-        h = np.broadcast_to(np.asarray(field_xy, dtype=float), a.shape)
-        tr = eye.trace_from_display(a, h, clip_stop=True)
-        inside = np.asarray(tr.valid)
-        if not (inside[:, 0].all() and not inside[:, -1].any()):
-            raise VcsimError(f"{eye.name} eye: the real pupil seen from ({field_xy[0]:.3g}, {field_xy[1]:.3g}) mm "
-                             "is not within 4 % of the model's")
-        last = inside.sum(axis=1) - 1                                   # the last sample inside
-        # the rim between the last ray inside and the first outside: bisect each direction
-        lo, hi = rho[last], rho[last + 1]
-        for _ in range(30):
-            mid = 0.5 * (lo + hi)
-            m = mid[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
-            ok = np.asarray(eye.trace_from_display(m, np.broadcast_to(h[:, 0], m.shape), clip_stop=True).valid)
-            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-        rim = 0.5 * (lo + hi)[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
-        return _fit_ellipse(rim)
-
-
-def _fit_ellipse(points: np.ndarray) -> PupilRegion:
-    """Least-squares ellipse ``A x^2 + B x y + C y^2 + D x + E y = 1`` through rim points (n, 2)."""
-    x, y = points[:, 0], points[:, 1]
-    m = np.stack([x * x, x * y, y * y, x, y], axis=-1)
-    a, b, c, d, e = np.linalg.lstsq(m, np.ones(len(x)), rcond=None)[0]
-    cx, cy = np.linalg.solve([[2 * a, b], [b, 2 * c]], [-d, -e])
-    k = 1.0 + a * cx * cx + b * cx * cy + c * cy * cy                  # the value at the centre, moved
-    values, vectors = np.linalg.eigh(np.array([[a, b / 2], [b / 2, c]]) / k)
-    axes = 1.0 / np.sqrt(values)
-    return PupilRegion(float(cx), float(cy), float(axes[0]), float(axes[1]),
-                       float(math.atan2(vectors[1, 0], vectors[0, 0])))
+        """:meth:`pupils` of one display point."""
+        return self.pupils(np.asarray(field_xy, dtype=float)[None])[0]

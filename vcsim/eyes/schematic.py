@@ -43,6 +43,7 @@ from vcsim.eyes.chief_ray import ChiefRayMap
 from vcsim.eyes.chromatic_aberration import check_wavelength_nm
 from vcsim.eyes.gaze import Gaze
 from vcsim.eyes.materials import get_material
+from vcsim.eyes.pupil import RIM_DIRECTIONS, PupilRegion, fit_ellipse
 from vcsim.eyes.surfaces import FAILURES, OpticalSystem, Surface, TraceResult
 from vcsim.eyes.traced_wavefront import FAR_MM, best_focus, defocus_at, fit_wavefront, pupil_grid
 
@@ -262,6 +263,38 @@ class SchematicEye(Eye):
             raise VcsimError(f"{self.name}: the rim ray of the {self.pupil_mm:g} mm pupil does not reach the iris")
         return float(math.hypot(float(tr.x[0]), float(tr.y[0])))
 
+    def stop_radius_of(self, pupil_xy, display_xy) -> np.ndarray:
+        """Where the rays from display points X through pupil points A cross the aperture stop: their
+        distance from the axis there (mm; NaN for a ray that does not get there)."""
+        stop = self.system.stop_index
+        upto = OpticalSystem(list(self.system.surfaces[:stop + 1]), self.system.object_material)
+        start, unit = self._display_rays(pupil_xy, display_xy)
+        tr = upto.trace(*np.moveaxis(start, -1, 0), *np.moveaxis(unit, -1, 0), self.wavelength_nm)
+        return np.where(tr.valid, np.hypot(tr.x, tr.y), np.nan)
+
+    def real_pupils(self, display_xy) -> list[PupilRegion]:
+        """The real pupil seen from each display point (F, 2) (:mod:`vcsim.eyes.pupil`): the ellipse
+        fitted to the rim of the rays that pass the real iris, the rim found per direction by the
+        secant method on where the ray crosses the stop."""
+        eye, r = self, self.pupil_radius_mm
+        f = np.asarray(display_xy, dtype=float).reshape(-1, 1, 2)
+        phi = 2 * np.pi * np.arange(RIM_DIRECTIONS) / RIM_DIRECTIONS
+        unit = np.stack([np.cos(phi), np.sin(phi)], axis=-1)[None]                  # (1, K, 2)
+        target = eye.iris_radius_mm
+
+        def miss(rho):
+            return eye.stop_radius_of(rho[..., None] * unit, f) - target
+        r0, r1 = np.full((len(f), RIM_DIRECTIONS), r), np.full((len(f), RIM_DIRECTIONS), 1.01 * r)
+        m0, m1 = miss(r0), miss(r1)
+        for _ in range(8):
+            step = np.where(m1 != m0, m1 * (r1 - r0) / np.where(m1 != m0, m1 - m0, 1.0), 0.0)
+            r0, m0, r1 = r1, m1, r1 - step
+            m1 = miss(r1)
+        if not (np.all(np.isfinite(m1)) and np.abs(m1).max() < 1e-9 and np.abs(r1 / r - 1).max() < 0.05):
+            raise VcsimError(f"{eye.name} eye: the real pupil seen from the display is not within 5 % of the "
+                             "model's (or its rim rays do not reach the iris)")
+        return [fit_ellipse(rho[:, None] * unit[0]) for rho in r1]
+
     @functools.cached_property
     def chief_rays(self) -> ChiefRayMap:
         """The chief-ray mapping that says where a retinal point is perceived (module doc)."""
@@ -333,21 +366,23 @@ class SchematicEye(Eye):
         px, py = self.perceived(np.where(valid, tr.x, np.nan), np.where(valid, tr.y, np.nan))
         return np.stack([px, py], axis=-1), valid
 
-    def landing_xy(self, ax, ay, xx, xy, xp=np):
-        """Exact-trace landing per component (NaN for rays that miss a surface or are reflected).
+    def landing_xy(self, ax, ay, xx, xy, xp=np, clip_stop: bool = False):
+        """Exact-trace landing per component (NaN for rays that miss a surface or are reflected, or,
+        with ``clip_stop``, are stopped by the real iris).
 
         With ``xp`` other than NumPy (e.g. :func:`vcsim.eyes.surfaces.drjit_namespace` and Dr.Jit
-        arrays) the same trace and mapping run on those arrays (an unturned eye whose display lies
-        beyond the first surface's depth: the renderer's case).
+        arrays) the same trace and mapping run on those arrays (an unturned eye: the renderer's
+        case; a turned one traces on NumPy).
         """
         if xp is np:
-            p, _ = self.landing_valid(np.stack([ax, ay], axis=-1), np.stack([xx, xy], axis=-1))
+            p, _ = self.landing_valid(np.stack([ax, ay], axis=-1), np.stack([xx, xy], axis=-1), clip_stop=clip_stop)
             return p[..., 0], p[..., 1]
         if self.gaze.turned:
             raise VcsimError("a turned schematic eye traces on NumPy arrays only")
         ze, d = self.entrance_pupil_z, self.distance_mm
         zero = ax * 0.0
-        tr = self.system.trace(xx, xy, zero + (ze - d), ax - xx, ay - xy, zero + d, self.wavelength_nm, xp=xp)
+        tr = self.system.trace(xx, xy, zero + (ze - d), ax - xx, ay - xy, zero + d, self.wavelength_nm, xp=xp,
+                               stop_radius_mm=self.iris_radius_mm if clip_stop else None)
         px, py = self.perceived(tr.x, tr.y, xp)
         return xp.where(tr.valid, px, math.nan), xp.where(tr.valid, py, math.nan)
 

@@ -88,6 +88,15 @@ def row_blocks(matrix: sp.csr_matrix) -> list[sp.csr_matrix]:
     return blocks
 
 
+def parallel_map(function, items) -> list:
+    """``[function(item) for item in items]`` on the thread pool (NumPy and SciPy release the GIL in
+    their loops); the results in the items' order, so what is summed from them is summed alike."""
+    items = list(items)
+    if _POOL is None or len(items) < 2:
+        return [function(item) for item in items]
+    return list(_POOL.map(function, items))
+
+
 def product(blocks: list[sp.csr_matrix], x: np.ndarray) -> np.ndarray:
     """Row-blocked sparse product, the blocks on parallel threads."""
     if _POOL is None or len(blocks) == 1:
@@ -119,12 +128,19 @@ def assemble(cfg: DisplayConfig, quad: Quadrature, tx: AxisTable, ty: AxisTable,
         weight_t = block_weight(weight, block, quad.pupil_cells, extra_x.shape[0], hole_weight.shape[0])
         inner = weight_t.astype(dtype) @ np.ascontiguousarray(fx.T)
         pair_weight, x_position = blocked_product(fy, inner, extra_x.shape[0], dtype)
+    return pairs_to_csr(cfg, tx, ty, pair_weight, None if extra_x is None else x_position)
 
-    # ---- assemble CSR: one row per cell, entries grouped by the cell's x and y pairs ----
+
+def pairs_to_csr(cfg: DisplayConfig, tx: AxisTable, ty: AxisTable, pair_weight: np.ndarray,
+                 x_position: np.ndarray | None = None) -> sp.csr_matrix:
+    """The explicit CSR matrix from the weights of every pinhole's (y pair, x pair) -- the rows and
+    columns of ``pair_weight``, the x pairs at ``x_position`` when reordered: one row per cell,
+    entries grouped by the cell's x and y pairs."""
+    h, w = cfg.lightfield_height, cfg.lightfield_width
     gx, gy = group_by_cell(tx, w), group_by_cell(ty, h)        # -1 pads -> zero weight
     padded = np.pad(pair_weight, ((0, 1), (0, 1)))
     nx = np.int32(padded.shape[1])
-    px = gx if extra_x is None else np.where(gx >= 0, x_position[gx], -1).astype(np.int32)
+    px = gx if x_position is None else np.where(gx >= 0, x_position[gx], -1).astype(np.int32)
     data = np.take(padded, gy[:, None, :, None] * nx + px[None, :, None, :])  # (h, w, Gy, Gx)
     col_x = np.append(tx.pixel.ravel(), 0).astype(np.int32)[gx]
     col_y = np.append(ty.pixel.ravel(), 0).astype(np.int32)[gy] * np.int32(cfg.panel.width_px)

@@ -8,10 +8,7 @@ import numpy as np
 
 from vcsim.errors import VcsimError
 from vcsim.hardware import build_hardware
-from vcsim.optics import (
-    circle_of_confusion_mm,
-    refracted_offset,
-)
+from vcsim.optics import refracted_offset
 from vcsim.projection.quadrature import Quadrature
 from vcsim.projection.wave_tables import Wave
 
@@ -21,9 +18,10 @@ def interior_cells(source, quadrature: Quadrature | None = None) -> np.ndarray:
 
     The margin adds the largest chief-ray landing offset (rays from edge pinholes can land
     beyond the panel), one pinhole pitch and, for the wave model, the reach of the kept
-    diffraction kernel on the panel (:class:`Wave`). All-ones patterns give 1 exactly here. The
-    blur radius is the thin lens's ``a |1 - d_o/d_f| / 2``; for another eye model, per axis, that
-    of its :class:`ReducedEye` (astigmatic lens plus the aberration's largest landing offset).
+    diffraction kernel on the panel (:class:`Wave`). All-ones patterns give 1 exactly here (the
+    thin-lens and reduced eyes; a traced eye gives its own white). The blur radius is the
+    hardware's (:attr:`vcsim.hardware.Hardware.blur_radius_mm`: the thin lens's
+    ``a |1 - d_o/d_f| / 2``, per axis the reduced eye's, or a traced eye's largest over the display).
     ``source``: a :class:`~vcsim.hardware.Hardware` or what builds one (a configuration).
     """
     hardware = build_hardware(source)
@@ -35,11 +33,8 @@ def interior_cells(source, quadrature: Quadrature | None = None) -> np.ndarray:
     landing = refracted_offset(reach, cfg.spacer.gap_mm, cfg.spacer.index).max()
     wave = Wave.of(hardware, quadrature or Quadrature())
     landing += 0.0 if wave is None else wave.reach_mm(cfg)
-    if cfg.eye.model == "thin-lens":
-        margin_x = margin_y = circle_of_confusion_mm(cfg.eye) / 2 + landing + kp
-    else:
-        blur_x, blur_y = hardware.reduced.blur_radius_mm
-        margin_x, margin_y = blur_x + landing + kp, blur_y + landing + kp
+    blur_x, blur_y = hardware.blur_radius_mm
+    margin_x, margin_y = blur_x + landing + kp, blur_y + landing + kp
     h, w = cfg.lightfield_height, cfg.lightfield_width
     x = (np.arange(w) + 0.5) * kp
     y = (np.arange(h) + 0.5) * kp

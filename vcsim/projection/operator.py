@@ -16,8 +16,9 @@ The contract (geometric optics, thin-lens eye, no diffraction):
 Other eye models (``eye.model``, :func:`vcsim.eyes.eye_model`): a wavefront W over the pupil
 adds its slope, P = X - (A - E)(1 - d_o / d_f) + d_o grad W(A - E) (:meth:`vcsim.eyes.Eye.landing`;
 the OSA orientation is handled there); the refraction in the spacer depends on the geometric ray
-A -> X only. A schematic (ray-traced) eye enters in its isoplanatic reduced form, its on-axis
-wavefront (:class:`ReducedEye`: the reduced model ignores the field dependence).
+A -> X only. A schematic (ray-traced) eye is traced at every pinhole, its real pupil included
+(:mod:`vcsim.projection.field_tables`), or, with ``eye.field = "on-axis"``, enters in its
+isoplanatic reduced form, its on-axis wavefront (:class:`ReducedEye`: it ignores the field).
 
 How it is computed. The integrand is a product of indicators: pupil disk x hole x "P in cell" x
 "ray lands in pixel". Along each axis the last three only involve that axis' coordinates, so on a
@@ -77,12 +78,12 @@ import scipy.sparse as sp
 from vcsim.errors import VcsimError
 from vcsim.hardware import build_hardware
 from vcsim.optics import (
-    circle_of_confusion_mm,
     disk_rect_area,
     pinhole_area_mm2,
 )
 from vcsim.projection.assembly import KroneckerTerms, assemble, product, row_blocks
 from vcsim.projection.cells import interior_cells
+from vcsim.projection.field_tables import traced_matrix
 from vcsim.projection.quadrature import Quadrature
 from vcsim.projection.tables import aberration_shifts, axis_table
 from vcsim.projection.wave_tables import Wave
@@ -105,7 +106,9 @@ class LightFieldProjection:
     the wave model built on first use from its Kronecker terms). ``wave`` is None for geometric
     optics, else the diffraction model's inputs.
     ``eye`` is None for the thin lens (``eye.model = "thin-lens"``, the original code path), else
-    the :class:`ReducedEye` integrated (its ``describe()`` says what the reduction keeps).
+    the :class:`ReducedEye` integrated (its ``describe()`` says what the reduction keeps); for a
+    schematic eye traced across the field (``eye.field = "traced"``, the default) it is None and
+    ``field`` the :class:`vcsim.eyes.field.FieldLanding` integrated (:mod:`vcsim.projection.field_tables`).
     """
 
     def __init__(self, source, quadrature: Quadrature | None = None, dtype=np.float32):
@@ -114,9 +117,16 @@ class LightFieldProjection:
         self.quadrature = quad = quadrature or Quadrature()
         self.perceived_shape = (cfg.lightfield_height, cfg.lightfield_width)
         self.pattern_shape = (cfg.panel.height_px, cfg.panel.width_px)
-        # the eye: the thin lens as it always was, any other model in its isoplanatic reduced form
-        self.eye = red = hardware.reduced
         require_memory(hardware)
+        if hardware.field == "traced":           # a schematic eye traced at every pinhole
+            self.eye, self.field, self.wave, self._terms = None, hardware.field_landing, None, None
+            self._matrix = traced_matrix(hardware, quad, dtype)
+            self._blocks = row_blocks(self._matrix)
+            self._blocks_t = row_blocks(self._matrix.T.tocsr())
+            return
+        # the eye: the thin lens as it always was, any other model in its isoplanatic reduced form
+        self.eye, self.field = hardware.reduced, None
+        red = self.eye
 
         # ---- hole and pupil integration weights (exact disk/rectangle overlaps) ----
         s, a = cfg.mask.pinhole_size_mm, cfg.eye.pupil_mm
@@ -232,10 +242,11 @@ def require_memory(source) -> None:
     ``source``: a :class:`~vcsim.hardware.Hardware` or what builds one (a configuration).
     """
     hardware = build_hardware(source)
-    cfg, red = hardware.cfg, hardware.reduced
+    cfg = hardware.cfg
     h, w = cfg.lightfield_height, cfg.lightfield_width
-    blur_mm = circle_of_confusion_mm(cfg.eye) if red is None else 2 * max(red.blur_radius_mm)
-    dense = cfg.optics.diffraction == "wave" and red is not None and red.residual is not None
+    blur_mm = 2 * max(hardware.blur_radius_mm)
+    dense = (cfg.optics.diffraction == "wave" and cfg.eye.model != "thin-lens"
+             and hardware.reduced.residual is not None)
     pitch, what = (cfg.panel.pitch_mm, "pixels (wave optics, an eye coupling x and y: dense)") if dense else \
         (cfg.pinhole_pitch_mm, "pinholes")
     blur = max(1.0, blur_mm / pitch)

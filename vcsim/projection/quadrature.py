@@ -31,6 +31,12 @@ class Quadrature:
     diffraction_tail the fraction of a hole's diffraction kernel left out    0.02
                      beyond the pixels kept (its 1/t^2 tails), returned to
                      the kept part so that white stays white
+    field_node_mm    a traced eye's field nodes at most this far apart on    20
+                     the display: each axis' tables are traced at rows
+                     (columns) of nodes and interpolated linearly between
+                     them (:mod:`vcsim.projection.field_tables`)
+    field_subsamples sub-samples per pupil cell in a traced eye's tables     4
+                     (8 changes its error by < 0.01 %)
     ================ ====================================================== =======
     """
 
@@ -40,3 +46,5 @@ class Quadrature:
     aberration_cells: int = 16
     diffraction_strips: int = 4
     diffraction_tail: float = 0.02
+    field_node_mm: float = 20.0
+    field_subsamples: int = 4

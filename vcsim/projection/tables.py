@@ -34,32 +34,29 @@ class AxisTable:
     valid: np.ndarray   # (holes, pairs) pair exists and both indices are inside the display
 
 
-def aberration_shifts(red: ReducedEye, cfg: DisplayConfig, quad: Quadrature,
-                       pupil_weight: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The perceived displacement the coupled aberration adds to each table sub-sample.
-
-    The pupil's ``pupil_cells`` columns (rows) are grouped into ``B = aberration_cells`` blocks.
-    The x table holds every pupil column once per block row ("virtual" cells); its sub-samples at
-    pupil x-coordinate ``a_x`` take the exact displacement ``L_x(a_x, a_y)`` with ``a_y`` at the
-    lower and upper quartile of the block row's pupil area in that column (disk-weighted, uniform
-    within each pupil cell), alternately. Each table's own coordinate is thus sampled exactly and
-    the other one stratified over the block; what is lost is only the correlation of the x and y
-    displacements within a block. Likewise the y table (its rows run downwards: ``a_y`` is minus
-    the table coordinate, the displacement too). Points are clamped to the pupil disk, so every
-    displacement is a value of ``L`` on the pupil (bounded by :attr:`ReducedEye.spread_mm`).
+def virtual_pupil_points(quad: Quadrature, pupil_weight: np.ndarray, half_width: float,
+                         radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pupil points of the blocked tables' sub-samples (relative to the pupil centre, display
+    axes): the pupil grid's ``pupil_cells`` columns (rows), ``2 half_width`` wide, are grouped into
+    ``B = aberration_cells`` blocks; the x table holds every pupil column once per block row
+    ("virtual" cells), its sub-samples at pupil x-coordinate ``a_x`` taking ``a_y`` at the lower
+    and upper quartile of the block row's pupil area in that column (``pupil_weight``-weighted,
+    uniform within each pupil cell), alternately. Each table's own coordinate is thus sampled
+    exactly and the other one stratified over the block. Likewise the y table (its rows run
+    downwards: ``a_y`` is minus the table coordinate). Points are clamped to the disk of
+    ``radius``, where the eye's landing is defined.
 
     Returns
     -------
-    (extra_x, extra_y, block): (B, pupil_cells, subsamples) displacements in mm (each table's
-    frame) and the (pupil_cells,) block index of each pupil column / row.
+    (x_points, y_points, block): (B, pupil_cells, subsamples, 2) points of the x and the y table,
+    and the (pupil_cells,) block index of each pupil column / row.
     """
     n, m = quad.pupil_cells, quad.subsamples
     n_blocks = max(1, min(quad.aberration_cells, n))
     n_q = min(2, m)                                                   # quartiles (one: the median)
-    a = cfg.eye.pupil_mm
-    cell_w = a / n
-    edges = np.linspace(-a / 2, a / 2, n + 1)
-    own = -a / 2 + cell_w * (np.arange(n)[:, None] + (np.arange(m)[None, :] + 0.5) / m)      # (n, m)
+    cell_w = 2 * half_width / n
+    edges = np.linspace(-half_width, half_width, n + 1)
+    own = -half_width + cell_w * (np.arange(n)[:, None] + (np.arange(m)[None, :] + 0.5) / m)      # (n, m)
     block = (np.arange(n) * n_blocks) // n
     members = (block[None, :] == np.arange(n_blocks)[:, None]).astype(float)               # (B, n)
     pick = np.arange(m) % n_q                                         # sub-sample -> its quantile
@@ -75,17 +72,34 @@ def aberration_shifts(red: ReducedEye, cfg: DisplayConfig, quad: Quadrature,
         frac = np.divide(t[:, 0] - prev, here - prev, out=np.full(cell.shape, 0.5), where=here > prev)
         return edges[cell] + frac * cell_w
 
-    def landing(ax, ay):                     # L at display-frame pupil points, clamped to the disk
+    def clamped(ax, ay):
         pts = np.stack(np.broadcast_arrays(ax, ay), axis=-1)
         rad = np.hypot(pts[..., 0], pts[..., 1])
-        pts = pts * np.minimum(1.0, (a / 2) / np.maximum(rad, 1e-300))[..., None]
-        return red.residual.landing(pts, np.zeros_like(pts))
+        return pts * np.minimum(1.0, radius / np.maximum(rad, 1e-300))[..., None]
 
     w = pupil_weight                                                                        # (ix, iy)
     other_x = quantiles(members[:, None, :] * w[None, :, :])      # (B, ix, m): row coordinate (down)
-    extra_x = landing(own[None], -other_x)[..., 0]
     other_y = quantiles(members[:, None, :] * w.T[None, :, :])    # (B, iy, m): a_x
-    extra_y = -landing(other_y, -own[None])[..., 1]
+    return clamped(own[None], -other_x), clamped(other_y, -own[None]), block
+
+
+def aberration_shifts(red: ReducedEye, cfg: DisplayConfig, quad: Quadrature,
+                       pupil_weight: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The perceived displacement the coupled aberration adds to each table sub-sample: the exact
+    ``L(A)`` of the residual wavefront at :func:`virtual_pupil_points` (clamped to the pupil disk,
+    so every displacement is a value of ``L`` on the pupil, bounded by
+    :attr:`ReducedEye.spread_mm`); what is lost is only the correlation of the x and y
+    displacements within a block.
+
+    Returns
+    -------
+    (extra_x, extra_y, block): (B, pupil_cells, subsamples) displacements in mm (each table's
+    frame) and the (pupil_cells,) block index of each pupil column / row.
+    """
+    a = cfg.eye.pupil_mm
+    x_points, y_points, block = virtual_pupil_points(quad, pupil_weight, a / 2, a / 2)
+    extra_x = red.residual.landing(x_points, np.zeros_like(x_points))[..., 0]
+    extra_y = -red.residual.landing(y_points, np.zeros_like(y_points))[..., 1]
     return extra_x, extra_y, block
 
 
@@ -105,6 +119,20 @@ def block_weight(weight: np.ndarray, block: np.ndarray, n_cells: int, n_blocks: 
     return sp.csr_matrix((weight[rows, cols], (vy, vx)), shape=(size, size))
 
 
+def panel_landing(cfg: DisplayConfig, hole_x: np.ndarray, n_px: int, eye_offset: float, d_o: float,
+                  alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the rays from pupil coordinates ``alpha`` through the hole centres ``hole_x`` land on
+    the panel, along one axis (coordinates increasing with the pixel index, the pupil centre at
+    ``n_px p / 2 + eye_offset``, ``d_o`` in front): the ray's slope, the landing of the hole's centre
+    (exact Snell refraction in the spacer) and its derivative along the hole, each
+    (holes, *alpha.shape)."""
+    p, gap, n = cfg.panel.pitch_mm, cfg.spacer.gap_mm, cfg.spacer.index
+    slope = (hole_x.reshape((-1,) + (1,) * alpha.ndim) - (n_px * p / 2 + eye_offset + alpha)) / d_o
+    land0 = hole_x.reshape((-1,) + (1,) * alpha.ndim) + refracted_offset(slope, gap, n)
+    land1 = 1.0 + refracted_offset_slope(slope, gap, n) / d_o       # dL/dX within the hole
+    return slope, land0, land1
+
+
 def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadrature,
                 hole_edges: np.ndarray, beta: float | None = None,
                 extra: np.ndarray | None = None, wave: Wave | None = None) -> AxisTable:
@@ -120,7 +148,6 @@ def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratur
     p, k = cfg.panel.pitch_mm, cfg.mask.pixels_per_pinhole
     kp, s = k * p, cfg.mask.pinhole_size_mm
     d_o, beta = cfg.eye.distance_mm, blur_factor(cfg.eye) if beta is None else beta
-    gap, n = cfg.spacer.gap_mm, cfg.spacer.index
     n_holes = n_px // k
     half_emit = 0.5 * p * math.sqrt(cfg.panel.fill_factor)
     samples = quad.pupil_cells * quad.subsamples if extra is None else extra.size
@@ -134,9 +161,7 @@ def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratur
     if extra is not None:                       # the same pupil cells once per block of the other axis
         alpha = np.broadcast_to(alpha, extra.shape).reshape(-1, quad.subsamples)
     hole_x = (np.arange(n_holes) + 0.5) * kp                       # (holes,)
-    slope = (hole_x[:, None, None] - (n_px * p / 2 + eye_offset + alpha)) / d_o
-    land0 = hole_x[:, None, None] + refracted_offset(slope, gap, n)  # (holes, cells, subs)
-    land1 = 1.0 + refracted_offset_slope(slope, gap, n) / d_o       # dL/dX within the hole
+    slope, land0, land1 = panel_landing(cfg, hole_x, n_px, eye_offset, d_o, alpha)
 
     # ---- the box of (cell, pixel) pairs each pinhole can reach ----
     reach = land1 * s / 2
@@ -157,8 +182,8 @@ def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratur
 
     # ---- closed-form overlap: hole sub-interval ∩ "seen in cell" ∩ "lands in pixel" ----
     if wave is not None:                 # ... with "lands in pixel" blurred by the hole's diffraction
-        length = wave_overlaps(shift, land0, land1, slope, gap, n, hole_x, cell_lo, px_lo, n_cell, n_pix,
-                                kp, p, s, half_emit, wave)
+        length = wave_overlaps(shift, land0, land1, slope, cfg.spacer.gap_mm, cfg.spacer.index, hole_x, cell_lo,
+                               px_lo, n_cell, n_pix, kp, p, s, half_emit, wave)
         cell = np.repeat(cell_lo[:, None] + np.arange(n_cell), n_pix, axis=1)    # dc-major pairs
         pixel = np.tile(px_lo[:, None] + np.arange(n_pix), (1, n_cell))
     elif extra is None:

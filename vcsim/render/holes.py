@@ -8,7 +8,9 @@ by the perceived position P the eye model gives it (:func:`perceived_positions`,
 W(A) for the Zernike eye, the exact trace for the schematic eye); the eye sensors' weights make
 the film and the (A, X) parametrisations agree (:mod:`vcsim.render.sensors`), and the mask makes
 the integrand zero outside the holes. So this
-estimator samples A uniformly on the pupil disk and X uniformly inside the holes (stratified:
+estimator samples A uniformly on the pupil disk -- for a schematic eye on a disk just wide enough
+for its real pupil (:attr:`vcsim.hardware.Hardware.pupil_sampling`), whose real iris stops the rays
+outside it, the estimate weighted by the two disks' area ratio -- and X uniformly inside the holes (stratified:
 exactly R rays per hole and pass), asks Mitsuba's own integrator for the
 ray's radiance through the same scene (refraction, Fresnel and internal reflections of the spacer
 included), and adds it to P's cell:
@@ -48,21 +50,27 @@ MAX_RAYS_PER_LAUNCH = 1 << 23
 def perceived_positions(mi, model, eye, x, y, ax, ay):
     """Where ``model`` (a :class:`vcsim.eyes.Eye`) perceives the rays from pupil points A = (ax, ay)
     (relative to the pupil centre) through display points X = (x, y) (Dr.Jit arrays), as NumPy
-    arrays on the display plane; NaN where a schematic eye's ray does not reach the retina.
+    arrays on the display plane; NaN where a schematic eye's ray does not reach the retina or its
+    real iris stops it.
 
     The thin-lens and Zernike eyes are isoplanatic (``P - X`` does not depend on X), so their
     landing is evaluated at X itself in the rays' precision: for the thin lens exactly the
     arithmetic of ``X - A (1 - d_o/d_f)``. The schematic eye traces X relative to its axis (the
-    eye's offset), in double precision.
+    eye's offset), in double precision (on NumPy for a turned eye).
     """
     from vcsim.eyes import ThinLensEye
     if isinstance(model, ThinLensEye):                  # ZernikeEye is one too: isoplanatic
         px, py = model.landing_xy(ax, ay, x, y)
         return np.array(px), np.array(py)
     from vcsim.eyes.surfaces import drjit_namespace
+    if model.gaze.turned:
+        a = np.stack([np.array(ax, dtype=float), np.array(ay, dtype=float)], axis=-1)
+        xy = np.stack([np.array(x, dtype=float) - eye.offset_x_mm, np.array(y, dtype=float) - eye.offset_y_mm], -1)
+        p, _ = model.landing_valid(a, xy, clip_stop=True)
+        return p[:, 0] + eye.offset_x_mm, p[:, 1] + eye.offset_y_mm
     f64 = mi.Float64
     px, py = model.landing_xy(f64(ax), f64(ay), f64(x) - eye.offset_x_mm, f64(y) - eye.offset_y_mm,
-                              xp=drjit_namespace())
+                              xp=drjit_namespace(), clip_stop=True)
     return np.array(px) + eye.offset_x_mm, np.array(py) + eye.offset_y_mm
 
 
@@ -88,8 +96,9 @@ def _trace_holes(mi, scene, hardware: Hardware, rows: np.ndarray, per_hole: int,
     v = mi.Point2f((mi.Float(stratum % strata) + jitter.x) / strata, (mi.Float(stratum // strata) + jitter.y) / strata)
     x = -cfg.width_mm / 2 + (col + 0.5) * kp + (u.x - 0.5) * hole_mm
     y = cfg.height_mm / 2 - (row + 0.5) * kp - (u.y - 0.5) * hole_mm
-    disk = mi.warp.square_to_uniform_disk_concentric(v) * (eye.pupil_mm / 2)
-    origin = mi.Point3f(eye.offset_x_mm + disk.x, eye.offset_y_mm + disk.y, eye.distance_mm)
+    disk = mi.warp.square_to_uniform_disk_concentric(v) * (eye.pupil_mm / 2 * hardware.pupil_sampling)
+    cx, cy, distance = hardware.pupil_centre_mm
+    origin = mi.Point3f(cx + disk.x, cy + disk.y, distance)
     ray = mi.Ray3f(origin, dr.normalize(mi.Point3f(x, y, 0.0) - origin))
     radiance, _, _ = scene.integrator().sample(scene, sampler, ray)
     # ---- where the eye model perceives the ray, and its cell ----
@@ -157,7 +166,8 @@ def render_through_holes(source, pattern: np.ndarray, *, rays_per_cell: int = 10
         raise VcsimError("hole sampling traces millions of rays at once and needs a vectorised Mitsuba variant "
                          "(llvm_ad_rgb or cuda_ad_rgb); with scalar_rgb use the film estimator")
     hole_mm = cfg.pinhole_pitch_mm if conventional else cfg.mask.pinhole_size_mm
-    transmission = exposure(cfg, conventional) * (cfg.pinhole_pitch_mm / hole_mm) ** 2
+    # the wider pupil a schematic eye's real iris is sampled over weighs its area ratio
+    transmission = exposure(cfg, conventional) * (cfg.pinhole_pitch_mm / hole_mm) ** 2 / hardware.pupil_sampling ** 2
     rows_per_launch = max(1, MAX_RAYS_PER_LAUNCH // (cfg.lightfield_width * per_pass))
     chunks = np.array_split(np.arange(cfg.lightfield_height),
                             math.ceil(cfg.lightfield_height / rows_per_launch))
