@@ -111,6 +111,9 @@ def test_ellipse_cell_areas_are_exact():
     edges = np.linspace(-3.1, 3.1, 33)
     disk = disk_rect_area(3.0, edges[:-1, None], edges[1:, None], edges[None, :-1], edges[None, 1:])
     np.testing.assert_allclose(ellipse_rect_area(PupilRegion(0, 0, 3, 3, 0.4), edges, edges), disk, atol=1e-14)
+    # a centre a rounding away from a cell corner (a fit on the axis): once 7 % too much area
+    nearly = PupilRegion(-6.9e-17, 1.6e-17, 3.0, 3.0 * (1 - 1e-16), math.pi / 2)
+    np.testing.assert_allclose(ellipse_rect_area(nearly, edges, edges), disk, atol=1e-13)
     tilted = PupilRegion(0.1, -0.05, 3.0, 2.5, 0.7)
     cells = ellipse_rect_area(tilted, edges, edges)
     assert cells.sum() == pytest.approx(tilted.area, rel=1e-12)

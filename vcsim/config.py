@@ -508,6 +508,9 @@ def _validate_optics(cfg: DisplayConfig) -> None:
              f"optics.diffraction must be one of {', '.join(DIFFRACTION_MODELS)} (got {o.diffraction!r})")
     if o.diffraction != "wave":
         return
+    _require(e.model != "schematic" or e.field == "on-axis",
+             "optics.diffraction = 'wave' is not modelled for a schematic eye traced across the field "
+             "(eye.field = 'traced', its default): set eye.field = 'on-axis' to solve with diffraction")
     _require(m.pinhole_shape == "square", "optics.diffraction = 'wave' needs square pinholes "
              f"(mask.pinhole_shape = {m.pinhole_shape!r}): a round hole's diffraction does not separate per axis")
     longest = max((*p.primaries_nm, e.wavelength_nm) if e.chromatic else (e.wavelength_nm,))

@@ -142,6 +142,22 @@ class Hardware:
         reach = max(r.extent for r in self._variant("real pupils", lambda: self.eye.real_pupils(points)))
         return max(1.0, reach / self.eye.pupil_radius_mm * 1.002)
 
+    def eccentricity_deg(self) -> np.ndarray:
+        """(h, w) each light-field cell's eccentricity: the angle (degrees) between the eye's line
+        of sight (its axis, turned with a gaze) and the direction from the pupil's centre to the
+        cell's centre on the display."""
+        cfg = self.cfg
+        kp = cfg.pinhole_pitch_mm
+        x = (np.arange(cfg.lightfield_width) + 0.5) * kp - cfg.width_mm / 2
+        y = cfg.height_mm / 2 - (np.arange(cfg.lightfield_height) + 0.5) * kp
+        cx, cy, d = self.pupil_centre_mm
+        v = np.stack(np.broadcast_arrays(x[None, :] - cx, y[:, None] - cy, -d), axis=-1)
+        axis = np.array([0.0, 0.0, -1.0])
+        if cfg.eye.model == "schematic":
+            axis = self.eye.gaze.rotation @ axis
+        cos = (v @ axis) / np.linalg.norm(v, axis=-1)
+        return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
     @property
     def blur_radius_mm(self) -> tuple[float, float]:
         """(x, y): the largest perceived offset of a ray from its display point -- the thin lens's

@@ -74,7 +74,10 @@ def _triangle_in_unit_circle(ax, ay, bx, by):
     t1 = np.where(disc > 0, (-qb - root) / safe, 0.0)
     t2 = np.where(disc > 0, (-qb + root) / safe, 0.0)
     ta, tb = np.clip(t1, 0.0, 1.0), np.clip(t2, 0.0, 1.0)
-    px, py, qx, qy = ax + ta * dx, ay + ta * dy, ax + tb * dx, ay + tb * dy
+    # the end points themselves where the edge ends inside (a computed B could cross the centre of a
+    # cell corner that sits on it, and a sector between two nearly opposite tiny vectors is wild)
+    px, py = np.where(ta > 0, ax + ta * dx, ax), np.where(ta > 0, ay + ta * dy, ay)
+    qx, qy = np.where(tb < 1, ax + tb * dx, bx), np.where(tb < 1, ay + tb * dy, by)
 
     def sector(ux, uy, vx, vy):
         return 0.5 * np.arctan2(ux * vy - uy * vx, ux * vx + uy * vy)

@@ -267,8 +267,12 @@ class SchematicEye(Eye):
         """Where the rays from display points X through pupil points A cross the aperture stop: their
         distance from the axis there (mm; NaN for a ray that does not get there)."""
         stop = self.system.stop_index
-        upto = OpticalSystem(list(self.system.surfaces[:stop + 1]), self.system.object_material)
         start, unit = self._display_rays(pupil_xy, display_xy)
+        if stop == 0:                      # the stop in front: where the straight ray meets its plane
+            t = (self.system.vertices_z[0] - start[..., 2]) / unit[..., 2]
+            return np.hypot(start[..., 0] + t * unit[..., 0], start[..., 1] + t * unit[..., 1])
+        upto = OpticalSystem(list(self.system.surfaces[:stop]) + [Surface(name="stop", material=None)],
+                             self.system.object_material)
         tr = upto.trace(*np.moveaxis(start, -1, 0), *np.moveaxis(unit, -1, 0), self.wavelength_nm)
         return np.where(tr.valid, np.hypot(tr.x, tr.y), np.nan)
 

@@ -329,23 +329,35 @@ def noise_floor_psnr_db(variance, mask) -> float:
 
 CENTRE_FRACTION = 0.25      # the centre: cells within this fraction of the half-size of the display
 EDGE_FRACTION = 0.75        # the edges: judged cells beyond this fraction of it
+RINGS = 6                   # eccentricity rings across the judged cells
 
 
-def field_agreement(rendered: np.ndarray, predicted: np.ndarray, variance: np.ndarray, mask: np.ndarray) -> dict:
-    """Agreement (PSNR, dB) and noise floor at the display's centre and at its edges.
+def _agreement(rendered, predicted, variance, cells) -> dict:
+    return ({"cells": int(cells.sum()), "agreement_psnr_db": psnr_db(rendered, predicted, cells),
+             "noise_floor_psnr_db": noise_floor_psnr_db(variance, cells)} if cells.any() else {"cells": 0})
 
-    A reduced (isoplanatic) eye model, as the analytic operator takes for a schematic eye, is
-    exact on the axis and ignores how the eye's aberrations change across the field: its error
-    against an exact-eye render grows towards the edges. Centre: judged cells whose larger
-    normalised coordinate max(|x| / (w/2), |y| / (h/2)) is below :data:`CENTRE_FRACTION`; edges:
-    above :data:`EDGE_FRACTION`.
+
+def field_agreement(rendered: np.ndarray, predicted: np.ndarray, variance: np.ndarray, mask: np.ndarray,
+                    eccentricity_deg: np.ndarray | None = None) -> dict:
+    """Agreement (PSNR, dB) and noise floor across the field: at the display's centre, at its edges
+    and, given each cell's eccentricity (its angle from the eye's line of sight), per ring.
+
+    A reduced (isoplanatic) eye model ignores how the eye's aberrations change across the field:
+    its error against an exact-eye render grows away from the axis; a traced one should agree
+    alike everywhere. Centre: judged cells whose larger normalised coordinate
+    max(|x| / (w/2), |y| / (h/2)) is below :data:`CENTRE_FRACTION`; edges: above
+    :data:`EDGE_FRACTION`; rings: :data:`RINGS` of equal width from 0 to the largest eccentricity
+    of a judged cell.
     """
     h, w = mask.shape
     y, x = np.mgrid[0:h, 0:w]
     radius = np.maximum(np.abs(x + 0.5 - w / 2) / (w / 2), np.abs(y + 0.5 - h / 2) / (h / 2))
-    out = {}
-    for region, cells in (("centre", mask & (radius < CENTRE_FRACTION)), ("edges", mask & (radius > EDGE_FRACTION))):
-        out[region] = ({"cells": int(cells.sum()), "agreement_psnr_db": psnr_db(rendered, predicted, cells),
-                        "noise_floor_psnr_db": noise_floor_psnr_db(variance, cells)} if cells.any()
-                       else {"cells": 0})
+    regions = (("centre", mask & (radius < CENTRE_FRACTION)), ("edges", mask & (radius > EDGE_FRACTION)))
+    out = {region: _agreement(rendered, predicted, variance, cells) for region, cells in regions}
+    if eccentricity_deg is not None and mask.any():
+        edges = np.linspace(0.0, float(eccentricity_deg[mask].max()) * (1 + 1e-9), RINGS + 1)
+        out["rings"] = [{"from_deg": float(lo), "to_deg": float(hi),
+                         **_agreement(rendered, predicted, variance,
+                                      mask & (eccentricity_deg >= lo) & (eccentricity_deg < hi))}
+                        for lo, hi in zip(edges[:-1], edges[1:])]
     return out

@@ -8,6 +8,7 @@
   against the case's reference;
 * ``contrast.png``: Michelson (the seed's) and RMS contrast per case, rendered and predicted;
 * ``convergence.png``: agreement and noise floor (RMS, log-log) against samples per cell;
+* ``field.png``: agreement and noise floor per eccentricity ring (:mod:`vcsim.validate.field_report`);
 * ``report.html``: one self-contained page (inline CSS, no scripts, images beside it) with the
   verdicts, the charts, the metrics, the geometry, the regime flags and the run's provenance.
 
@@ -24,13 +25,12 @@ import numpy as np
 
 from vcsim.config import DisplayConfig
 from vcsim.images import metrics
-from vcsim.images.metrics import CENTRE_FRACTION, EDGE_FRACTION
-from vcsim.reports.plotting import plt
+from vcsim.reports.plotting import PNG, plt
+from vcsim.validate.field_report import CASE_COLOURS, field_chart, field_line, field_section
 
 CASE_TITLES = {"conventional": "conventional display (the target, no mask)",
                "uncorrected": "light-field display, uncorrected (the target shown as is)",
                "prefiltered": "light-field display, prefiltered (the solved pattern)"}
-CASE_COLOURS = {"conventional": "#7f7f7f", "uncorrected": "#d62728", "prefiltered": "#1f77b4"}
 
 
 def _srgb(image):
@@ -51,27 +51,7 @@ def _interior_box(ax, judged: np.ndarray) -> None:
 
 
 Z_MAP_LIMIT = 5.0      # the z maps' colour range, +-: noise is a faint speckle, structure stands out
-PNG = {"pil_kwargs": {"compress_level": 3}}
 MAX_CIRCLED = 40       # failing cells circled on the z map (more would hide it)
-
-
-def _field_table(m: dict) -> str:
-    """Agreement at the display's centre and at its edges: where a reduced (isoplanatic) eye model,
-    which the solver takes for a schematic eye, stops matching an exact-eye render."""
-    rows = []
-    for name in _cases(m):
-        f = m[name]["field"]
-        cells = [f"<td>{f[r]['agreement_psnr_db']:.2f} / {f[r]['noise_floor_psnr_db']:.2f} ({f[r]['cells']})</td>"
-                 if f[r]["cells"] else "<td>&ndash;</td>" for r in ("centre", "edges")]
-        rows.append(f"<tr><td>{name}</td>{''.join(cells)}</tr>")
-    eye = m["hardware"]["eye"]["model"]
-    note = ("The rendered eye is the exact schematic eye, traced surface by surface; the analytic model reduces it to "
-            "its on-axis wavefront (isoplanatic), which ignores field dependence: the edges show what that costs."
-            if eye == "schematic" else
-            f"The {eye} eye model is isoplanatic in both halves, so centre and edges should agree alike.")
-    return (f"<p class=note>{note} Agreement / noise floor in dB (judged cells): centre = within "
-            f"{100 * CENTRE_FRACTION:.0f}% of the half-size, edges = beyond {100 * EDGE_FRACTION:.0f}%.</p>"
-            f"<table><tr><th>case</th><th>centre</th><th>edges</th></tr>{''.join(rows)}</table>")
 
 
 def _cases(m: dict) -> list[str]:
@@ -559,7 +539,7 @@ the rendered and the predicted perceived image (solid) and the render's noise at
 levels off at its own error.</p>
 {_convergence_table(m)}
 <h2>Across the field</h2>
-{_field_table(m)}
+{field_section(m)}
 <h2>Target and pattern</h2>
 <table><tr><th>target</th><th>solved panel pattern</th></tr>
 <tr><td><img class=px src="target.png" alt="target"></td>
@@ -603,7 +583,8 @@ def write_report(folder: Path, cfg: DisplayConfig, run: dict) -> list[str]:
         written.append(f"{name}_panel.png")
     contrast_chart(folder / "contrast.png", m)
     convergence_chart(folder / "convergence.png", m)
-    written += ["contrast.png", "convergence.png", "report.html"]
+    field_chart(folder / "field.png", m)
+    written += ["contrast.png", "convergence.png", "field.png", "report.html"]
     if "diffraction_not_modelled" not in m:
         diffraction_chart(folder / "diffraction.png", {**run, "metrics": m})
         written.append("diffraction.png")
@@ -636,10 +617,7 @@ def format_validation(cfg: DisplayConfig, m: dict) -> str:
                      + ("within the render's noise, its agreement holds for the diffracting hardware"
                         if d["meaningful"] else f"{100 * d['resolved_fraction']:.1f}% of cells beyond the noise, "
                         "the agreement does not carry over to the diffracting hardware"))
-    field = m["prefiltered"]["field"]
-    if cfg.eye.model == "schematic" and field["edges"]["cells"] and field["centre"]["cells"]:
-        c, e = field["centre"], field["edges"]
-        lines.append(f"reduced (isoplanatic) eye model vs the exact-eye render, prefiltered: agreement "
-                     f"{c['agreement_psnr_db']:.2f} dB at the centre (noise floor {c['noise_floor_psnr_db']:.2f}), "
-                     f"{e['agreement_psnr_db']:.2f} dB at the edges (noise floor {e['noise_floor_psnr_db']:.2f})")
+    line = field_line(m)
+    if line:
+        lines.append(line)
     return "\n".join(lines)

@@ -287,7 +287,10 @@ def judge_case(name: str, photo, pattern: np.ndarray, reference: np.ndarray, ope
     noise = float(np.mean(photo.variance[mask]))
     out = {
         "rendered": {**metrics.report(rendered, reference, mask), **_contrasts(rendered, mask),
-                     "flip_error": float(np.nanmean(flip_rendered))},
+                     "flip_error": float(np.nanmean(flip_rendered)),
+                     # what an infinitely sampled render would score: the render's noise taken out
+                     "psnr_db_noise_removed": metrics.db_of_mse(max(
+                         float(np.mean((rendered[mask] - reference[mask]) ** 2)) - noise, 1e-30))},
         "predicted": {**metrics.report(predicted, reference, mask), **_contrasts(predicted, mask),
                       "flip_error": float(np.nanmean(flip_predicted))},
         "reference": {"contrast": metrics.michelson_contrast(reference, mask), **_contrasts(reference, mask)},
@@ -301,7 +304,7 @@ def judge_case(name: str, photo, pattern: np.ndarray, reference: np.ndarray, ope
         "convergence": convergence(photo.pass_estimates, predicted, mask, photo.spp // photo.passes),
         "photo": {"source": "film" if estimator == "film" else "hole sampling",
                   "shape": list(photo.film.shape), "exposure": exposure(cfg, conventional)},
-        "field": metrics.field_agreement(rendered, predicted, photo.variance, mask),
+        "field": metrics.field_agreement(rendered, predicted, photo.variance, mask, hardware.eccentricity_deg()),
         "render_seconds": photo.seconds,
     }
     if operators.waves is not None:
