@@ -35,8 +35,10 @@ def test_validate_writes_images_metrics_and_report(tmp_path):
     assert suite.get("failures") == str(sum(not metrics[c]["z_test"]["passed"] for c in CASES))
     for case in ("conventional", "uncorrected", "prefiltered"):
         m = metrics[case]
-        assert set(m["rendered"]) == set(m["predicted"]) == {"contrast", "rms_contrast", "band_contrast", "psnr_db",
-                                                             "ssim", "flip_error"}
+        assert set(m["predicted"]) == {"contrast", "rms_contrast", "band_contrast", "psnr_db", "ssim", "flip_error"}
+        assert set(m["rendered"]) == set(m["predicted"]) | {"psnr_db_noise_removed"}
+        # the render's noise taken out, the photograph scores what the model predicts
+        assert abs(m["rendered"]["psnr_db_noise_removed"] - m["predicted"]["psnr_db"]) < 1.0    # a small crop
         # the model is right: rendered and predicted agree to within the render's own noise
         assert m["agreement_psnr_db"] > m["noise_floor_psnr_db"] - 1.0
         for kind in ("rendered", "predicted", "variance"):
