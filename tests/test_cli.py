@@ -140,7 +140,16 @@ def test_bench_operator_prints_medians_and_ratios(capsys):
     assert code == 0
     assert row["stored"] == LightFieldProjection(load_config("ipod-touch4", SMALL[1::2])).matrix.nnz
     assert (row["optics"], wave["optics"]) == ("none", "wave") and "scipy_apply_s" not in wave
-    assert wave["build_vs_geometric"] == wave["build_s"] / row["build_s"]
+    assert wave["build_ratio"] == wave["build_s"] / row["build_s"] and wave["versus"] == "thin-lens, none"
+
+
+def test_bench_operator_puts_the_traced_eye_beside_its_reduction(capsys):
+    code, out, _ = run(capsys, "bench", "operator", "ipod-touch4", *SMALL, "--set", "eye.model=schematic",
+                       "--repeats", "1", "--json")
+    rows = json.loads(out)
+    assert code == 0 and [(r["eye"], r["optics"]) for r in rows] == [("on-axis", "none"), ("traced", "none"),
+                                                                      ("on-axis", "wave")]
+    assert rows[1]["versus"] == "on-axis, none" and rows[1]["apply_ratio"] == rows[1]["apply_s"] / rows[0]["apply_s"]
 
 
 # ---- one line on stderr, whatever goes wrong -----------------------------------------------------
