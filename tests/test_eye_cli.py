@@ -47,7 +47,7 @@ def test_the_navarro_eye_accommodates_to_the_asked_focus(capsys):
     assert far["focus_mm"] == pytest.approx(450, rel=1e-9)
     assert back["focus_mm"] == pytest.approx(300, rel=1e-6)
     assert near["accommodation_d"] > far["accommodation_d"] > 0
-    assert far["zernike_um"][12] > 0.05 and "field dependence" in far["note"]
+    assert far["zernike_um"][12] > 0.05 and "traces this eye across the field" in far["note"]
     assert 58 < far["power_d"] < 66
 
 
@@ -79,3 +79,22 @@ def test_the_camera_preset_is_a_50mm_f8_lens_focused_at_450mm(capsys):
     assert e["focus_mm"] == pytest.approx(450, rel=1e-9)
     assert e["power_d"] == pytest.approx(20.0, abs=0.1)
     assert e["refraction"]["M"] == pytest.approx(1000 / 250 - 1000 / 450, abs=0.1)
+
+
+def test_eye_at_a_field_angle(capsys):
+    """The Navarro eye 8.5 deg off its axis has astigmatism (its tangential focus nearer) and coma it
+    has not on the axis; an isoplanatic model is the same everywhere. Both foci are printed."""
+    navarro = ("eye", "ipod-touch4", "--set", "eye.model=schematic")
+    axis = run_json(capsys, *navarro, "--json")
+    edge = run_json(capsys, *navarro, "--field-deg", "8.5", "0", "--json")
+    assert edge["field_deg"] == [8.5, 0.0] and axis["field_deg"] == [0.0, 0.0]
+    assert abs(axis["refraction"]["J0"]) < 1e-9 and edge["refraction"]["J0"] < -0.1
+    assert abs(axis["zernike_um"][8]) < 1e-9 and edge["zernike_um"][8] == pytest.approx(0.351, abs=2e-3)
+    assert axis["focus_mm"] == pytest.approx(450.0) and axis["paraxial_focus_mm"] == pytest.approx(570.9, abs=0.1)
+    diagonal = run_json(capsys, *navarro, "--field-deg", "6", "6", "--json")
+    assert abs(diagonal["refraction"]["J45"]) > 0.05            # astigmatism along the diagonal's meridian
+    thin = [run_json(capsys, "eye", "ipod-touch4", "--field-deg", f, "0", "--json") for f in ("0", "8.5")]
+    assert thin[0]["refraction"] == thin[1]["refraction"] and thin[0]["zernike_um"] == thin[1]["zernike_um"]
+    assert main(["eye", "ipod-touch4", "--set", "eye.model=schematic", "--field-deg", "8.5", "0"]) == 0
+    text = capsys.readouterr().out
+    assert "at field (8.5, 0) deg" in text and "paraxial_focus" in text and "best: minimum RMS" in text

@@ -64,7 +64,7 @@ def parse_info(sub) -> None:
 def cmd_eye(args) -> None:
     from vcsim.reports.eye import eye_summary, format_eye_summary
     cfg = config_of(args)
-    summary = eye_summary(cfg, args.wavelength_nm)
+    summary = eye_summary(cfg, args.wavelength_nm, args.field_deg)
     if args.json:
         print(json_text(summary))
         return
@@ -86,6 +86,8 @@ def parse_eye(sub) -> None:
     p = sub.add_parser("eye", help="the eye model: focus, power, refraction, Zernike wavefront")
     add_config(p)
     p.add_argument("--wavelength-nm", type=wavelength, default=None, help="another wavelength (default the eye's)")
+    p.add_argument("--field-deg", type=float, nargs=2, metavar=("X", "Y"), default=(0.0, 0.0),
+                   help="the display point at these field angles from the eye's axis (degrees; default 0 0)")
     add_json(p, "the eye")
     p.set_defaults(func=cmd_eye)
     p = sub.add_parser("psf", help="the eye's geometric and Fourier-optics PSFs (EXR + PNG + JSON)")

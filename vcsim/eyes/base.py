@@ -195,8 +195,19 @@ class Eye(ABC):
         ANSI Z80.28-2004; thesis Sec. 8.1.
         """
 
-    def refraction(self) -> dict[str, float]:
-        """Refraction from the second-order terms of :meth:`zernike_um` (Thibos power vectors).
+    def zernike_at(self, field_deg=(0.0, 0.0), n_terms: int = 28) -> np.ndarray:
+        """:meth:`zernike_um` for the display point at field angles ``(x, y)`` degrees from the eye's
+        axis (the display point ``distance_mm (tan x, tan y)``): the same everywhere for an
+        isoplanatic model; a traced or field-measured eye says what it is there."""
+        return self.zernike_um(n_terms)
+
+    def refraction(self, field_deg=(0.0, 0.0)) -> dict[str, float]:
+        """Refraction from the second-order terms of :meth:`zernike_at` (Thibos power vectors).
+
+        Parameters
+        ----------
+        field_deg : (float, float), optional
+            Field angles (degrees) of the display point; default on the axis.
 
         Returns
         -------
@@ -208,9 +219,21 @@ class Eye(ABC):
         ----------
         Thibos, Wheeler & Horner, Optom. Vis. Sci. 74, 367 (1997); Thibos et al., J. Vis. 4, 329 (2004).
         """
-        m, j0, j45 = zk.power_vector(self.zernike_um(28), self.pupil_radius_mm)
+        m, j0, j45 = zk.power_vector(self.zernike_at(field_deg, 28), self.pupil_radius_mm)
         s, c, a = zk.sphero_cylinder(m, j0, j45)
         return {"M": m, "J0": j0, "J45": j45, "sphere_d": s, "cylinder_d": c, "axis_deg": a}
+
+    @property
+    def paraxial_focus_mm(self) -> float:
+        """Where the pupil's centre focuses (from the entrance pupil; ``inf``, negative beyond): the
+        rho^2 coefficient ``a2`` of the rotationally symmetric part of the wavefront (every c(n, 0))
+        is the paraxial defocus, ``1000/d_o + 2 a2 / r^2`` dioptres (um over r^2 mm). With spherical
+        aberration it differs from :attr:`focus_mm`, the best (minimum-RMS) focus."""
+        c = self.zernike_um(66)
+        a2 = sum(zk.normalisation(n, 0) * (-1) ** (n // 2 - 1) * (n // 2) * (n // 2 + 1) * c[zk.osa_index(n, 0)]
+                 for n in range(2, 11, 2))
+        v = 1000.0 / self.distance_mm + 2.0 * a2 / self.pupil_radius_mm ** 2
+        return math.inf if v == 0 else 1000.0 / v
 
     @property
     @abstractmethod
@@ -249,11 +272,12 @@ class Eye(ABC):
         Returns
         -------
         dict
-            model, pupil_mm, distance_mm, wavelength_nm, focus_mm, power_d, accommodation_d,
-            refraction (dict), hoa_rms_um, zernike_um (28 terms).
+            model, pupil_mm, distance_mm, wavelength_nm, focus_mm (best), paraxial_focus_mm,
+            power_d, accommodation_d, refraction (dict), hoa_rms_um, zernike_um (28 terms).
         """
         c = self.zernike_um(28)
         return {"model": self.model, "pupil_mm": self.pupil_mm, "distance_mm": self.distance_mm,
-                "wavelength_nm": self.wavelength_nm, "focus_mm": self.focus_mm, "power_d": self.power_d,
+                "wavelength_nm": self.wavelength_nm, "focus_mm": self.focus_mm,
+                "paraxial_focus_mm": self.paraxial_focus_mm, "power_d": self.power_d,
                 "accommodation_d": self.accommodation_d, "refraction": self.refraction(),
                 "hoa_rms_um": zk.hoa_rms_um(c), "zernike_um": [float(v) for v in c]}

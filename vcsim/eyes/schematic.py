@@ -450,7 +450,8 @@ class SchematicEye(Eye):
 
     def zernike_at(self, field_deg=(0.0, 0.0), n_terms: int = 28) -> np.ndarray:
         """:meth:`zernike_um` for the display point at field angles ``(x, y)`` degrees from the
-        eye's axis (the eye's own optics: its gaze does not enter)."""
+        eye's axis, ``distance_mm (tan x, tan y)`` (the eye's own optics: its gaze does not enter),
+        over the entrance pupil's disk."""
         key = ("opl", float(field_deg[0]), float(field_deg[1]), int(n_terms))
         if key not in self._zernike_cache:
             self._zernike_cache[key] = fit_wavefront(self, self.field_object(field_deg), int(n_terms))

@@ -158,8 +158,8 @@ class ThinLensEye(Eye):
             c[4] = self.defocus_um()
         return c
 
-    def refraction(self) -> dict[str, float]:
-        """Sphere = M = ``prescription_d``, no cylinder (exact for this model)."""
+    def refraction(self, field_deg=(0.0, 0.0)) -> dict[str, float]:
+        """Sphere = M = ``prescription_d``, no cylinder (exact for this model, at every field angle)."""
         m = self.prescription_d
         return {"M": m, "J0": 0.0, "J45": 0.0, "sphere_d": m, "cylinder_d": 0.0, "axis_deg": 0.0}
 

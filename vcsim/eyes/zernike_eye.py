@@ -147,11 +147,9 @@ class ZernikeEye(ThinLensEye):
             c[4] += self.defocus_um()
         return c
 
-    def refraction(self) -> dict[str, float]:
+    def refraction(self, field_deg=(0.0, 0.0)) -> dict[str, float]:
         """Power-vector refraction of the total second-order wavefront (see :meth:`Eye.refraction`)."""
-        m, j0, j45 = zk.power_vector(self.zernike_um(6), self.pupil_radius_mm)
-        s, c, a = zk.sphero_cylinder(m, j0, j45)
-        return {"M": m, "J0": j0, "J45": j45, "sphere_d": s, "cylinder_d": c, "axis_deg": a}
+        return super(ThinLensEye, self).refraction(field_deg)
 
     @property
     def focus_mm(self) -> float:

@@ -18,37 +18,57 @@ import numpy as np
 from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
 from vcsim.eyes import eye_fourier_psf, eye_model, geometric_psf
+from vcsim.eyes import zernike as zk
 from vcsim.eyes.psf import airy_first_zero_rad, blur_radius_mm
 from vcsim.images.io import write_exr, write_png
 from vcsim.util.outputs import json_text
 
-REDUCED_MODEL_NOTE = ("the analytic solver's reduced (isoplanatic) model of a schematic eye uses this on-axis "
-                      "wavefront for every display point and ignores field dependence")
+FIELD_NOTES = {"traced": "the analytic solver traces this eye across the field (eye.field = traced): every display "
+                          "point's own wavefront (vcsim eye --field-deg X Y prints it)",
+               "on-axis": "the analytic solver reduces this eye to its on-axis wavefront (eye.field = on-axis) and "
+                          "ignores how it changes across the field"}
+MAX_FIELD_DEG = 60.0
 SAMPLES_PER_LAMBDA_OVER_D = 4
 PSF_OUTPUTS = ("psf_geometric.exr", "psf_fourier.exr", "psf_geometric.png", "psf_fourier.png", "psf.png",
                "psf.json")
 
 
-def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None) -> dict:
-    """The eye of ``cfg`` at ``wavelength_nm`` (default its own) as ``vcsim eye`` prints it.
+def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None, field_deg=(0.0, 0.0)) -> dict:
+    """The eye of ``cfg`` at ``wavelength_nm`` (default its own) as ``vcsim eye`` prints it, for the
+    display point at field angles ``field_deg`` (degrees from the eye's axis; default on it).
 
     Returns
     -------
     dict
-        model, wavelength_nm, pupil_mm (entrance pupil), distance_mm, accommodation_d, focus_mm,
-        power_d (schematic: the paraxial power of the eye), refraction {M, J0, J45, sphere_d,
-        cylinder_d, axis_deg} (dioptres; negative-cylinder form), zernike_um (OSA j = 0 ... 27, um,
-        OSA signs: a myopic eye has c20 > 0), rms_hoa_um (orders n >= 3), and for the schematic eye
-        the note that the solver's reduced model ignores field dependence.
+        model, wavelength_nm, field_deg, pupil_mm (entrance pupil), distance_mm, accommodation_d,
+        focus_mm (the best, minimum-RMS focus: the meaning of focus for every model),
+        paraxial_focus_mm (where the pupil's centre focuses), power_d (schematic: the paraxial power
+        of the eye), refraction {M, J0, J45, sphere_d, cylinder_d, axis_deg} (dioptres;
+        negative-cylinder form), zernike_um (OSA j = 0 ... 27, um, OSA signs: a myopic eye has
+        c20 > 0), rms_hoa_um (orders n >= 3), and for the schematic eye how the solver models it.
     """
-    described = eye_model(cfg.eye, wavelength_nm).describe()
+    field_deg = check_field_deg(field_deg)
+    eye = eye_model(cfg.eye, wavelength_nm)
+    described = eye.describe()
     out = {key: described[key] for key in ("model", "wavelength_nm", "pupil_mm", "distance_mm",
-                                           "accommodation_d", "focus_mm", "power_d", "refraction")}
-    out["zernike_um"] = described["zernike_um"]
-    out["rms_hoa_um"] = described["hoa_rms_um"]
+                                           "accommodation_d", "focus_mm", "paraxial_focus_mm", "power_d")}
+    out["field_deg"] = list(field_deg)
+    out["refraction"] = eye.refraction(field_deg)
+    out["zernike_um"] = [float(v) for v in eye.zernike_at(field_deg, 28)]
+    out["rms_hoa_um"] = zk.hoa_rms_um(out["zernike_um"])
     if cfg.eye.model == "schematic":
-        out["note"] = REDUCED_MODEL_NOTE
+        out["note"] = FIELD_NOTES[cfg.eye.field or "traced"]
     return out
+
+
+def check_field_deg(field_deg) -> tuple[float, float]:
+    """``(x, y)`` field angles in degrees, each finite and within :data:`MAX_FIELD_DEG`, or one line."""
+    x, y = (float(v) for v in field_deg)
+    for name, v in (("x", x), ("y", y)):
+        if not (math.isfinite(v) and abs(v) <= MAX_FIELD_DEG):
+            raise VcsimError(f"--field-deg {name} = {v:g} is beyond +-{MAX_FIELD_DEG:g} deg (the eye models are "
+                             "checked within the central 60 degrees)")
+    return x, y
 
 
 def psf_images(cfg: DisplayConfig, wavelength_nm: float | None = None, n_rays: int = 400_000) -> dict:
@@ -133,14 +153,17 @@ def write_psf(cfg: DisplayConfig, folder: Path, wavelength_nm: float | None = No
 
 
 def format_eye_summary(summary: dict, name: str) -> str:
-    """``vcsim eye``'s text: model, focus, power, refraction, the RMS of the higher orders and the
-    OSA coefficients of :func:`eye_summary`."""
+    """``vcsim eye``'s text: model, focus (best and paraxial), power, refraction, the RMS of the higher
+    orders and the OSA coefficients of :func:`eye_summary`."""
     r, acc = summary["refraction"], summary["accommodation_d"]
     terms = ", ".join(f"c{j}={c:+.4g}" for j, c in enumerate(summary["zernike_um"]) if abs(c) > 1e-9)
     accommodation = f"   (accommodation {acc:.4g} D)" if acc is not None else ""
+    fx, fy = summary["field_deg"]
+    where = "on the axis" if (fx, fy) == (0.0, 0.0) else f"at field ({fx:g}, {fy:g}) deg"
     lines = [f"# {name}: {summary['model']} eye at {summary['wavelength_nm']:g} nm, {summary['pupil_mm']:g} mm "
-             f"entrance pupil, display at {summary['distance_mm']:g} mm",
-             f"focus_mm         {summary['focus_mm']:.6g}{accommodation}",
+             f"entrance pupil, display at {summary['distance_mm']:g} mm; the display point {where}",
+             f"focus_mm         {summary['focus_mm']:.6g}   (best: minimum RMS, no Zernike defocus){accommodation}",
+             f"paraxial_focus   {summary['paraxial_focus_mm']:.6g}   (where the pupil's centre focuses)",
              f"power_d          {summary['power_d']:.6g}",
              f"refraction       M {r['M']:+.3f} D, J0 {r['J0']:+.3f} D, J45 {r['J45']:+.3f} D = "
              f"{r['sphere_d']:+.2f} / {r['cylinder_d']:+.2f} x {r['axis_deg']:.0f}",
