@@ -24,11 +24,12 @@ def _patch(field_deg: float, *overrides: str):
 
 
 def _exact(cfg, pattern, samples: int = 2**14):
-    """The Monte Carlo through the exact eye: a ray stopped by its real iris is not seen."""
-    eye = build_hardware(cfg).eye
-    landing = lambda rel, x: eye.landing_valid(rel, x, clip_stop=True)[0]   # noqa: E731
+    """The Monte Carlo through the exact eye: a ray stopped by its real iris is not seen; a turned
+    eye's pupil sits where its rotation moved it."""
+    hw = build_hardware(cfg)
+    landing = lambda rel, x: hw.eye.landing_valid(rel, x, clip_stop=True)[0]   # noqa: E731
     return monte_carlo_perceived(cfg, pattern, samples_per_hole=samples, landing=landing, isoplanatic=False,
-                                 pupil_scale=build_hardware(cfg).pupil_sampling)
+                                 pupil_scale=hw.pupil_sampling, pupil_centre=hw.eye.pupil_position_mm)
 
 
 def _rms(a, b, inside):
@@ -67,6 +68,21 @@ def test_white_is_the_exact_eyes_to_two_tenths_of_a_percent(patch):
     exact = patch["white"][inside].mean()
     assert abs(exact - 1) > 0.01
     assert white[inside].mean() == pytest.approx(exact, rel=2e-3)
+
+
+def test_a_turned_eye_matches_the_exact_eye():
+    """The eye turned 8 deg to look at the patch: its pupil moves 1.5 mm, the patch is on its axis."""
+    cfg = _patch(8.0, "eye.gaze_deg=[8.0, 0.0]")
+    hw = build_hardware(cfg)
+    assert math.hypot(*hw.eye.pupil_position_mm[:2]) == pytest.approx(1.46, abs=0.05)
+    assert hw.eccentricity_deg().min() < 1.5
+    traced = LightFieldProjection(cfg, dtype=np.float64)
+    pattern = np.random.default_rng(5).random(traced.pattern_shape)
+    inside = traced.interior()
+    exact = _exact(cfg, pattern)
+    assert _rms(traced.apply(pattern), exact, inside) < 0.01          # measured 0.19 %
+    looking_ahead = LightFieldProjection(_patch(8.0), dtype=np.float64)
+    assert _rms(looking_ahead.apply(pattern), exact, inside) > 0.03    # the control: 7.7 %
 
 
 def test_traced_operator_adjoint_and_determinism():

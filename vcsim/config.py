@@ -560,11 +560,14 @@ def _validate_eye(cfg: DisplayConfig) -> None:
         _require(e.field is None or e.field in FIELD_MODES,
                  f"eye.field must be one of {', '.join(repr(m) for m in FIELD_MODES)} (got {e.field!r})")
         _require(e.gaze_deg is None or e.fixation_mm is None, "give eye.gaze_deg or eye.fixation_mm, not both")
+        _require(e.field != "on-axis" or (not any(e.gaze_deg or ()) and e.fixation_mm is None),
+                 "a turned eye (eye.gaze_deg, eye.fixation_mm) has no on-axis reduction (eye.field = 'on-axis'): "
+                 "it is traced across the field")
         for key in ("gaze_deg", "fixation_mm"):
             _require(getattr(e, key) is None or len(getattr(e, key)) == 2, f"eye.{key} takes two numbers, [x, y]")
-        _require(abs(e.prescription_d) <= MAX_REFRACTION_D,
-                 f"eye.focus_mm = {e.focus_mm:g} mm at eye.distance_mm = {e.distance_mm:g} is {e.prescription_d:.4g} D "
-                 f"out of focus, beyond +-{MAX_REFRACTION_D:g} D: no eye or lens is")
+    _require(abs(e.prescription_d) <= MAX_REFRACTION_D,
+             f"eye.focus_mm = {e.focus_mm:g} mm at eye.distance_mm = {e.distance_mm:g} is {e.prescription_d:.4g} D "
+             f"out of focus, beyond +-{MAX_REFRACTION_D:g} D: no eye or lens is")
     _require(abs(e.cylinder_d) <= MAX_REFRACTION_D,
              f"eye.cylinder_d = {e.cylinder_d:g} D is beyond +-{MAX_REFRACTION_D:g} D: no eye or lens has such a "
              "cylinder")

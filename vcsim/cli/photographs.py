@@ -28,8 +28,9 @@ from vcsim.util.outputs import REFERENCES, Outputs
 
 
 def cmd_scene(args) -> None:
-    from vcsim.render.scene import scene_outputs, write_scene
+    from vcsim.render.scene import check_film_sensor, scene_outputs, write_scene
     cfg = config_of(args)
+    check_film_sensor(cfg)
     files = scene_outputs(args.output, cfg, with_texture=bool(args.texture_from), conventional=args.conventional)
     with outputs_of(args) as out:
         staged = [out.file(path, kind) for path, kind in files]

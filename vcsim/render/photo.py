@@ -22,7 +22,7 @@ from vcsim.config import DisplayConfig
 from vcsim.errors import VcsimError
 from vcsim.hardware import build_hardware
 from vcsim.images.io import check_radiance
-from vcsim.render.scene import Film, exposure, film_for, loaded_scene
+from vcsim.render.scene import Film, check_film_sensor, exposure, film_for, loaded_scene
 from vcsim.render.variants import use_variant
 from vcsim.util import memory
 from vcsim.util.progress import progress_bar
@@ -68,6 +68,7 @@ def check_photograph(cfg: DisplayConfig, spp: int, passes: int, film_px_per_cell
     returns the film."""
     if spp < passes:
         raise VcsimError(f"samples per pixel must be >= the number of passes ({passes}), got {spp}")
+    check_film_sensor(cfg)
     film = film_for(cfg, film_px_per_cell)
     memory.require(RAY_BYTES * film.width * film.height * (spp // passes),
                    f"a {film.width}x{film.height} photograph at {spp // passes} samples per pixel per pass")

@@ -126,6 +126,20 @@ def film_for(cfg: DisplayConfig, film_px_per_cell: int = 3) -> Film:
     return Film(width, height, q, eye.offset_x_mm, eye.offset_y_mm, fov)
 
 
+def turned(cfg: DisplayConfig) -> bool:
+    """Whether the configuration turns its (schematic) eye: a gaze or a fixation point off the axis."""
+    e = cfg.eye
+    return any(v != 0 for v in (e.gaze_deg or ())) or e.fixation_mm is not None
+
+
+def check_film_sensor(cfg: DisplayConfig) -> None:
+    """Refuse (one line) a photograph through the eye sensors of an eye they do not model: the
+    ``schematic_eye`` sensor renders an eye looking straight at the display."""
+    if cfg.eye.model == "schematic" and turned(cfg):
+        raise VcsimError("the schematic_eye sensor renders an eye looking straight at the display, not a turned "
+                         "one (eye.gaze_deg, eye.fixation_mm): render it by hole sampling (--estimator holes)")
+
+
 def check_renderable(cfg: DisplayConfig) -> None:
     """Refuse what the scenes do not model, in one line."""
     if cfg.panel.subpixels == "rgb-stripes" and cfg.panel.fill_factor != 1.0:

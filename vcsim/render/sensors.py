@@ -99,9 +99,6 @@ class EyeOptics:
         if system.stop_index is None:
             raise VcsimError(f"{eye.name}: the schematic eye sensor needs an aperture stop (is_stop)")
         surfaces = system.surfaces
-        if eye.gaze.turned:
-            raise VcsimError(f"{eye.name}: the schematic_eye sensor renders an eye looking straight at the "
-                             "display (a turned eye: use hole sampling, --estimator holes)")
         iris = eye.iris_radius_mm if iris_radius_mm is None else float(iris_radius_mm)
         return cls(curvature=tuple(float(s.curvature) for s in surfaces),
                    conic=tuple(float(s.conic) for s in surfaces),
