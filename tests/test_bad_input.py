@@ -148,7 +148,7 @@ CASES = {   # name: (command line, a phrase its one-line message must contain: t
     "field model on a thin lens": (["eye", *IPOD, "--set", 'eye.field="traced"'],
                                    "eye.field applies to a schematic eye, not 'thin-lens'"),
     "unknown field model": (["eye", *IPOD_SCHEMATIC, "--set", 'eye.field="exact"'],
-                            "eye.field must be one of 'traced', 'on-axis' (got 'exact')"),
+                            "eye.field of a schematic eye must be one of 'traced', 'on-axis' (got 'exact'"),
     "gaze on a Zernike eye": (["eye", *IPOD, *ZERNIKE, "--set", "eye.gaze_deg=[5, 0]"],
                               "eye.gaze_deg applies to a schematic eye, not 'zernike'"),
     "gaze and fixation": (["eye", *IPOD_SCHEMATIC, "--set", "eye.gaze_deg=[5, 0]", "--set", "eye.fixation_mm=[3, 0]"],
@@ -165,6 +165,28 @@ CASES = {   # name: (command line, a phrase its one-line message must contain: t
                               "renders an eye looking straight at the display, not a turned one"),
     "film validate of a turned eye": (["validate", *IPOD_SCHEMATIC, "--set", "eye.gaze_deg=[0, 4]", "--estimator",
                                        "film", "--out", "v"], "render it by hole sampling (--estimator holes)"),
+    "measured field table empty": (["eye", "field-empty.toml"], "eye.field is an empty table"),
+    "measured field duplicate point": (["eye", "field-duplicate.toml"], "are the same field point (12, 12) deg"),
+    "measured field nan angle": (["eye", "field-nan.toml"], "eye.field[4].x_deg must be finite (got nan)"),
+    "measured field infinite coefficient": (["eye", "field-nonfinite-coefficient.toml"],
+                                            "eye.field[4].zernike_um[1] must be finite"),
+    "measured field mismatched lengths": (["eye", "field-lengths.toml"],
+                                          "eye.field[4].zernike_um has 6 coefficients, eye.field[0] has 5"),
+    "measured field smaller than the display": (["info", "field-small.toml"],
+                                                "corner at (-8.52, -5.7) deg lies 6.14 deg outside the eye.field"),
+    "measured field on one line": (["eye", "field-line.toml"], "points lie on one line"),
+    "measured field point beyond 60 deg": (["eye", "field-far.toml"], "eye.field[4].x_deg = 70 is beyond +-60 deg"),
+    "measured field beside zernike_um": (["eye", "field-and-zernike.toml"],
+                                         "give eye.zernike_um or an [[eye.field]] table, not both"),
+    "measured field on a schematic eye": (["eye", "field-schematic.toml"],
+                                          "a table of measured field points belongs to a Zernike eye"),
+    "measured field with an unknown key": (["eye", "field-odd-key.toml"], "eye.field[4] has an unknown key 'weight'"),
+    "measured field of a mode name": (["eye", *IPOD, *ZERNIKE, "--set", 'eye.field="traced"'],
+                                      "eye.field of a Zernike eye is a table of measured field points"),
+    "measured field beyond the table": (["eye", "field-ok.toml", "--field-deg", "13", "0"],
+                                        "the field point at (13, 0) deg lies 1 deg outside"),
+    "measured field with the wave model": (["info", "field-ok.toml", "--set", "optics.diffraction=wave"],
+                                           "not modelled for a Zernike eye measured across the field"),
     "wave model with a traced eye": (["info", *IPOD_SCHEMATIC, "--set", "optics.diffraction=wave"],
                                      "not modelled for a schematic eye traced across the field"),
     "surface table with a material on the image row": (["eye", "image-glass-lens.toml"],
@@ -427,6 +449,24 @@ def _scratch(root: Path) -> None:
                           "image-glass-lens": {"image": 'material = "N-BK7"\n'}}.items():
         values = {"stop": "true", "r1": 20.0, "n": 1.5, "image": "", **options}
         (root / f"{name}.toml").write_text(base + "\n" + lens.format(**values))
+    zernike = load_config("ipod-touch4").to_toml().replace('model = "thin-lens"', 'model = "zernike"')
+    point = '[[eye.field]]\nx_deg = {}\ny_deg = {}\nzernike_um = [{}]\n'
+    good = [(-12, -12, "0, 0, 0, 0, 0.1"), (12, -12, "0, 0, 0, 0, 0.1"), (-12, 12, "0, 0, 0, 0, 0.1"),
+            (12, 12, "0, 0, 0, 0, 0.1")]
+    tables = {"field-ok": good, "field-duplicate": good + [(12, 12, "0, 0, 0, 0, 0.2")],
+              "field-nan": good + [("nan", 0, "0.1")], "field-lengths": good + [(0, 0, "0, 0, 0, 0, 0.1, 0.2")],
+              "field-small": [(x / 4, y / 4, c) for x, y, c in good],
+              "field-line": [(x, 0, "0.1") for x in (-12, -4, 4, 12)], "field-far": good + [(70, 0, "0.1")],
+              "field-nonfinite-coefficient": good + [(0, 0, "0, inf")]}
+    for name, rows in tables.items():
+        (root / f"{name}.toml").write_text(zernike + "\n" + "".join(point.format(*row) for row in rows))
+    (root / "field-and-zernike.toml").write_text((root / "field-ok.toml").read_text().replace(
+        'model = "zernike"', 'model = "zernike"\nzernike_um = [0, 0, 0, 0, 0.1]'))
+    (root / "field-schematic.toml").write_text((root / "field-ok.toml").read_text().replace(
+        'model = "zernike"', 'model = "schematic"'))
+    (root / "field-odd-key.toml").write_text((root / "field-ok.toml").read_text() + "[[eye.field]]\nx_deg = 1\n"
+                                             "y_deg = 1\nzernike_um = [0.1]\nweight = 2\n")
+    (root / "field-empty.toml").write_text(zernike.replace('model = "zernike"', 'model = "zernike"\nfield = []'))
     (root / "adir").mkdir()
     (root / "adir.exr").mkdir()
     (root / "userfiles").mkdir()

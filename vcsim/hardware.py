@@ -40,7 +40,7 @@ from vcsim.config import (
 from vcsim.errors import VcsimError
 from vcsim.eyes.base import Eye
 from vcsim.eyes.build import eye_model
-from vcsim.eyes.field import FieldLanding
+from vcsim.eyes.field import FieldLanding, TableLanding
 from vcsim.eyes.reduced import ReducedEye, reduced_eye
 
 CONVENTIONAL_GAP_MM = 1e-3   # 1 um, the smallest gap a config holds: it shifts a landing point by < 0.2 um
@@ -98,25 +98,28 @@ class Hardware:
 
     @property
     def field(self) -> str | None:
-        """How the projection follows a schematic eye across the field: ``"traced"`` (its landing
-        traced at every pinhole) or ``"on-axis"`` (its isoplanatic reduction); None for the
-        isoplanatic models (thin lens, Zernike), which are the same everywhere."""
-        if self.cfg.eye.model != "schematic":
-            return None
-        return self.cfg.eye.field or "traced"
+        """How the projection follows the eye across the field: a schematic eye ``"traced"`` (its
+        landing traced at every pinhole) or ``"on-axis"`` (its isoplanatic reduction); a Zernike eye
+        with a field table ``"measured"`` (its interpolated wavefront at every pinhole); None for
+        the isoplanatic models (thin lens, Zernike), which are the same everywhere."""
+        e = self.cfg.eye
+        if e.model == "schematic":
+            return e.field or "traced"
+        return "measured" if e.model == "zernike" and e.field else None
 
     @property
-    def field_landing(self) -> FieldLanding | None:
-        """The traced eye's landing and real pupil over the display's pinholes
-        (:class:`vcsim.eyes.field.FieldLanding`), built once; None unless :attr:`field` is traced."""
-        if self.field != "traced":
+    def field_landing(self) -> FieldLanding | TableLanding | None:
+        """The landing (and pupil) of an eye followed across the field, over the display's pinholes
+        (:class:`vcsim.eyes.field.FieldLanding` traced, :class:`~vcsim.eyes.field.TableLanding`
+        measured), built once; None for an isoplanatic model or reduction."""
+        if self.field not in ("traced", "measured"):
             return None
         cfg = self.cfg
         kp = cfg.pinhole_pitch_mm
         half_x, half_y = cfg.width_mm / 2 - kp / 2, cfg.height_mm / 2 - kp / 2
         ox, oy = cfg.eye.offset_x_mm, cfg.eye.offset_y_mm
-        return self._variant("field", lambda: FieldLanding(self.eye, (-half_x - ox, half_x - ox),
-                                                           (-half_y - oy, half_y - oy)))
+        kind = FieldLanding if self.field == "traced" else TableLanding
+        return self._variant("field", lambda: kind(self.eye, (-half_x - ox, half_x - ox), (-half_y - oy, half_y - oy)))
 
     @property
     def pupil_centre_mm(self) -> tuple[float, float, float]:
@@ -165,7 +168,7 @@ class Hardware:
         if self.cfg.eye.model == "thin-lens":
             r = self.cfg.eye.pupil_mm * abs(self.eye.blur_factor) / 2
             return r, r
-        if self.field == "traced":
+        if self.field_landing is not None:
             return self.field_landing.blur_radius_mm
         return self.reduced.blur_radius_mm
 

@@ -34,10 +34,11 @@ def bench_operator(configs=("ipod-touch4", "tablet-300ppi"), overrides=(), repea
     rows = []
     for name in configs:
         hardware = build_hardware(load_config(name, list(overrides)))
-        if hardware.field is not None:
+        schematic = hardware.cfg.eye.model == "schematic"
+        if schematic:
             hardware = build_hardware(hardware.cfg.replace("eye", field="on-axis"))
         group = [hardware.with_optics("none")]
-        if hardware.field is not None:         # timed beside its reduction, before the wave model's
+        if schematic:                          # timed beside its reduction, before the wave model's
             group.append(build_hardware(hardware.cfg.replace("eye", field="traced")).with_optics("none"))
         group.append(hardware.with_optics("wave"))
         timed_rows = _operator_rows(name, group, repeats)

@@ -77,8 +77,10 @@ def eye_spec(section) -> tuple[str, dict]:
     if model == "thin-lens":
         return model, {**common, "focus_mm": get("focus_mm"), "reference_nm": nm}
     if model == "zernike":
+        field = get("field")
         return model, {**common, "focus_mm": get("focus_mm"), "zernike_um": tuple(get("zernike_um", ())),
-                       "cylinder_d": get("cylinder_d", 0.0), "axis_deg": get("axis_deg") or 0.0, "reference_nm": nm}
+                       "cylinder_d": get("cylinder_d", 0.0), "axis_deg": get("axis_deg") or 0.0, "reference_nm": nm,
+                       **({"field": tuple(dict(row) for row in field)} if field else {})}
     pose = {key: get(key) for key in ("gaze_deg", "fixation_mm", "rotation_centre_mm") if get(key) is not None}
     if get("surface"):
         return model, {**common, "surfaces": [dict(row) for row in get("surface")], "wavelength_nm": nm,

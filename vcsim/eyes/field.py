@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 import math
+from abc import ABC, abstractmethod
 
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
@@ -33,7 +34,7 @@ from vcsim.eyes.pupil import PupilRegion
 from vcsim.eyes.traced_wavefront import pupil_grid
 from vcsim.util import memory
 
-__all__ = ["FIT_MARGIN", "GRID_MM", "FieldLanding"]
+__all__ = ["FIT_MARGIN", "GRID_MM", "FieldLanding", "TableLanding"]
 
 FIT_MARGIN = 1.03       # the landing is fitted over this many pupil radii
 GRID_MM = 8.0           # field nodes (on the display) at most this far apart
@@ -41,7 +42,19 @@ TERMS = 45              # OSA terms per component (radial order <= 8)
 TOLERANCE_MM = 2e-4     # largest miss of the fitted landing against the exact trace
 
 
-class FieldLanding:
+class _Landing(ABC):
+    """What both landings share: the pupil seen from one display point."""
+
+    @abstractmethod
+    def pupils(self, field_xy) -> list[PupilRegion]:
+        """The pupil region seen from each display point (F, 2)."""
+
+    def pupil(self, field_xy) -> PupilRegion:
+        """:meth:`pupils` of one display point."""
+        return self.pupils(np.asarray(field_xy, dtype=float)[None])[0]
+
+
+class FieldLanding(_Landing):
     """The landing offsets and real pupils of a traced eye over a rectangle of display points.
 
     Parameters
@@ -101,12 +114,8 @@ class FieldLanding:
     def blur_radius_mm(self) -> tuple[float, float]:
         """(x, y): the largest ``|s_x|``, ``|s_y|`` over the field nodes and the fitted disk (2 %
         added for the spaces between the samples)."""
-        r = self.radius * np.sqrt(np.linspace(0.0, 1.0, 17))[:, None]
-        t = np.linspace(0.0, 2 * np.pi, 73)[None, :]
-        pupil = np.stack([r * np.cos(t), r * np.sin(t)], axis=-1).reshape(-1, 2)
         hx, hy = np.meshgrid(*self.nodes, indexing="ij")
-        largest = np.abs(self.offset(pupil, np.stack([hx.ravel(), hy.ravel()], axis=-1))).max(axis=(0, 1))
-        return float(largest[0]) * 1.02, float(largest[1]) * 1.02
+        return largest_offset(self, np.stack([hx.ravel(), hy.ravel()], axis=-1))
 
     def check(self, samples: int = 24) -> float:
         """Largest miss (mm) of :meth:`offset` against the exact trace at field points between the
@@ -130,6 +139,56 @@ class FieldLanding:
         """The real pupil seen from each display point (:meth:`vcsim.eyes.SchematicEye.real_pupils`)."""
         return self.eye.real_pupils(field_xy)
 
-    def pupil(self, field_xy) -> PupilRegion:
-        """:meth:`pupils` of one display point."""
-        return self.pupils(np.asarray(field_xy, dtype=float)[None])[0]
+
+def largest_offset(landing, field_xy: np.ndarray) -> tuple[float, float]:
+    """(x, y): the largest ``|s_x|``, ``|s_y|`` of ``landing.offset`` over display points (F, 2) and
+    the disk of ``landing.radius`` (2 % added for the spaces between the samples)."""
+    r = landing.radius * np.sqrt(np.linspace(0.0, 1.0, 17))[:, None]
+    t = np.linspace(0.0, 2 * np.pi, 73)[None, :]
+    pupil = np.stack([r * np.cos(t), r * np.sin(t)], axis=-1).reshape(-1, 2)
+    largest = np.abs(landing.offset(pupil, field_xy)).max(axis=(0, 1))
+    return float(largest[0]) * 1.02, float(largest[1]) * 1.02
+
+
+class TableLanding(_Landing):
+    """The landing of a Zernike eye measured across the field (``[[eye.field]]``,
+    :mod:`vcsim.eyes.field_table`) over a rectangle of display points, in :class:`FieldLanding`'s
+    form: exact (the interpolated wavefront at each display point, no fit), its pupil the model's
+    disk (a thin lens has no real pupil apart from it).
+
+    Parameters
+    ----------
+    eye : ZernikeEye
+        With a field table.
+    x_range, y_range : (float, float)
+        Display points to cover (mm, relative to the eye's axis): refused beyond the table.
+    """
+
+    def __init__(self, eye, x_range, y_range):
+        self.eye = eye
+        self.radius = eye.pupil_radius_mm
+        corners = np.array([[x, y] for x in x_range for y in y_range])
+        eye.field_table.require_inside(np.degrees(np.arctan(corners / eye.distance_mm)), "the display's corner")
+        self._corners = corners
+
+    def offset(self, pupil_xy, field_xy) -> np.ndarray:
+        """``P(A, H) - H`` (F, M, 2) for pupil points (M, 2) and display points (F, 2) (mm)."""
+        a = np.asarray(pupil_xy, dtype=float).reshape(1, -1, 2)
+        h = np.asarray(field_xy, dtype=float).reshape(-1, 1, 2)
+        px, py = self.eye.landing_xy(a[..., 0], a[..., 1], h[..., 0], h[..., 1])
+        return np.stack([px - h[..., 0], py - h[..., 1]], axis=-1)
+
+    @functools.cached_property
+    def blur_radius_mm(self) -> tuple[float, float]:
+        """(x, y): the largest offsets over a 17 x 17 grid of the rectangle and the table's points
+        inside it (the interpolated wavefront is affine between them)."""
+        lo, hi = self._corners.min(axis=0), self._corners.max(axis=0)
+        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 17), np.linspace(lo[1], hi[1], 17))
+        points = self.eye.field_table.points * self.eye.distance_mm
+        inside = points[((points >= lo) & (points <= hi)).all(axis=1)]
+        return largest_offset(self, np.concatenate([np.stack([gx.ravel(), gy.ravel()], -1), inside]))
+
+    def pupils(self, field_xy) -> list[PupilRegion]:
+        """The model's pupil disk, the same from every display point."""
+        r = self.radius
+        return [PupilRegion(0.0, 0.0, r, r, 0.0)] * len(np.asarray(field_xy).reshape(-1, 2))

@@ -52,6 +52,7 @@ __all__ = [
     "power_vector_from_sphero_cylinder",
     "radial_coefficients",
     "sphero_cylinder",
+    "varying_wavefront_gradient",
     "wavefront",
     "wavefront_gradient",
     "zernike",
@@ -431,7 +432,19 @@ def wavefront_gradient(coeffs: Sequence[float], x, y, *, xp=np):
     Thesis Sec. 8.2, Eq. 8.7 (tangent vectors; the slope of the sum is the sum of the slopes).
     """
     c = _coeff_list(coeffs)
-    js = [j for j, cj in enumerate(c) if cj]
+    return _gradient_sum(c, [j for j, cj in enumerate(c) if cj], x, y)
+
+
+def varying_wavefront_gradient(coeffs: Sequence, x, y):
+    """:func:`wavefront_gradient` with a coefficient per point: ``coeffs[j]`` an array shaped like
+    ``x`` (or a number), e.g. a wavefront interpolated across the field at each ray's display point.
+    Only arithmetic is used (NumPy or Dr.Jit arrays)."""
+    if not coeffs:
+        raise VcsimError("no Zernike coefficients given")
+    return _gradient_sum(list(coeffs), list(range(len(coeffs))), x, y)
+
+
+def _gradient_sum(c, js, x, y):
     _, gxs, gys = _terms(len(c), x, y, True, js)
     gx = x * 0.0
     gy = x * 0.0

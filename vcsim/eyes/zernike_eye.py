@@ -17,10 +17,18 @@ along its chief ray, which meets the display at the perceived position
 (display coordinates; ``grad W`` converted from OSA by :func:`vcsim.eyes.zernike.display_to_osa`).
 Pure defocus ``c_2^0`` is therefore exactly the thin lens whose prescription differs by
 ``M = -4 sqrt(3) c_2^0 / r^2``.
+
+**Across the field.** With a ``field`` table (``[[eye.field]]``, :mod:`vcsim.eyes.field_table`) the
+wavefront is measured at field points and interpolated between them: ``W(A; X)`` is the one of the
+display point X itself (relative to the eye's axis), so ``P = X - A (1 - d_o/d_f) + d_o grad W(A; X)``
+is no longer isoplanatic, and its inverse at a perceived point D (the sensor's) solves
+``X = D + A beta - d_o grad W(A; X)`` by Newton steps (``grad W`` is affine in X within a triangle
+of the table: one step is exact there) with the Jacobian ``|dX/dD| = 1 / det(I + d_o d grad W / dX)``.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -28,9 +36,12 @@ import numpy as np
 
 from vcsim.errors import VcsimError
 from vcsim.eyes import zernike as zk
+from vcsim.eyes.field_table import FieldTable
 from vcsim.eyes.thinlens import ThinLensEye
 
 __all__ = ["ZernikeEye"]
+
+NEWTON_STEPS = 2            # of the inverse landing with a field table (exact in one within a triangle)
 
 
 class ZernikeEye(ThinLensEye):
@@ -49,6 +60,10 @@ class ZernikeEye(ThinLensEye):
         as the examiner sees it), added as the power-vector terms ``J0 = -(C/2) cos 2 axis``,
         ``J45 = -(C/2) sin 2 axis`` (coefficients ``c_2^2``, ``c_2^-2``); the spherical equivalent is
         unchanged, so the base focus becomes the circle of least confusion.
+    field : sequence of mapping, optional
+        Instead of ``zernike_um``, the wavefront measured at field points (``x_deg``, ``y_deg``,
+        ``zernike_um`` each; :class:`vcsim.eyes.field_table.FieldTable`); the cylinder adds to every
+        point.
 
     Notes
     -----
@@ -67,7 +82,7 @@ class ZernikeEye(ThinLensEye):
     def __init__(self, pupil_mm: float, distance_mm: float, *, focus_mm: float | None = None,
                  prescription_d: float | None = None, zernike_um: Sequence[float] = (),
                  cylinder_d: float = 0.0, axis_deg: float = 0.0, reference_nm: float = 555.0,
-                 wavelength_nm: float | None = None):
+                 wavelength_nm: float | None = None, field: Sequence | None = None):
         if focus_mm is None and prescription_d is None:
             prescription_d = 0.0
         super().__init__(pupil_mm, distance_mm, focus_mm=focus_mm, prescription_d=prescription_d,
@@ -83,8 +98,14 @@ class ZernikeEye(ThinLensEye):
             raise VcsimError("eye cylinder_d and axis_deg must be numbers") from None
         if not (math.isfinite(cyl) and math.isfinite(axis)):
             raise VcsimError("eye cylinder_d and axis_deg must be finite")
+        if field and c.size:
+            raise VcsimError("give eye.zernike_um or an [[eye.field]] table, not both (the table's point on the "
+                             "axis is the on-axis wavefront)")
+        self.field_table = FieldTable(field) if field else None
         self._given_um = c.copy()
         self.cylinder_d, self.axis_deg = cyl, axis
+        if self.field_table is not None:
+            c = np.zeros(self.field_table.n_terms)
         extra = np.zeros(max(6, c.size))
         extra[:c.size] = c
         if cyl:
@@ -93,33 +114,95 @@ class ZernikeEye(ThinLensEye):
                 extra[j] += v
         n = int(np.max(np.nonzero(extra)[0])) + 1 if extra.any() else 1
         self._extra_um = extra[:n]
-        self._extra_mm = [float(v) * 1e-3 for v in self._extra_um]
 
     # -- wavefront -----------------------------------------------------------------------------
     @property
     def wavefront_um(self) -> np.ndarray:
-        """The phase plate's own OSA coefficients (given ones plus the cylinder terms), um."""
-        return self._extra_um.copy()
+        """The phase plate's own OSA coefficients (given ones plus the cylinder terms), um; with a
+        field table, those on the axis."""
+        return self._plate_um((0.0, 0.0))
+
+    def _plate_um(self, field_deg) -> np.ndarray:
+        """The phase plate's coefficients (um) at a field angle."""
+        if self.field_table is None:
+            return self._extra_um.copy()
+        c = self.field_table.at(np.asarray(field_deg, dtype=float))
+        c[:self._extra_um.size] += self._extra_um[:c.size]
+        return c
 
     def wavefront_gradient_display(self, ax, ay, xp=np):
         """``grad W`` (dimensionless) of the phase plate at display-frame pupil points, display
-        components (NumPy or Dr.Jit arrays, ``xp``): what the ``zernike_eye`` sensor inverts."""
+        components (NumPy or Dr.Jit arrays, ``xp``), on the axis: what the reduced eye keeps."""
         r = self.pupil_radius_mm
         ox, oy = zk.display_to_osa(ax / r, ay / r)
-        gx, gy = zk.wavefront_gradient(self._extra_mm, ox, oy, xp=xp)
+        gx, gy = zk.wavefront_gradient(self._plate_mm, ox, oy, xp=xp)
         return zk.display_to_osa(gx / r, gy / r)
+
+    def plate_rows(self) -> list[dict]:
+        """A field table's rows with the cylinder folded in (``x_deg``, ``y_deg``, ``zernike_um``):
+        the same eye as ``field=`` alone (a scene file's copy)."""
+        return [{**row, "zernike_um": [float(v) for v in self._plate_um((row["x_deg"], row["y_deg"]))]}
+                for row in self.field_table.rows()]
+
+    @functools.cached_property
+    def _plate_mm(self) -> list[float]:
+        return [float(v) * 1e-3 for v in self.wavefront_um]
+
+    def _field_gradient(self, ax, ay, xx, xy, xp=np, jacobian: bool = False):
+        """``grad W(A; X)`` of a field table at display points X (relative to the eye's axis), display
+        components; with ``jacobian`` also ``d grad W / dX`` as ((dgx/dXx, dgx/dXy), (dgy/dXx, dgy/dXy))."""
+        r, d = self.pupil_radius_mm, self.distance_mm
+        ox, oy = zk.display_to_osa(ax / r, ay / r)
+        ux, uy = xx / d, xy / d
+        slope, intercept = self.field_table.affine(ux, uy, xp)
+        extra = self._extra_um.tolist() + [0.0] * max(0, self.field_table.n_terms - self._extra_um.size)
+        coeffs = [1e-3 * (intercept[t] + slope[0][t] * ux + slope[1][t] * uy + extra[t])
+                  for t in range(self.field_table.n_terms)]
+
+        def display_gradient(c):
+            gx, gy = zk.varying_wavefront_gradient(c, ox, oy)
+            return zk.display_to_osa(gx / r, gy / r)
+        g = display_gradient(coeffs)
+        if not jacobian:
+            return g
+        dx, dy = (display_gradient([1e-3 * slope[k][t] / d for t in range(self.field_table.n_terms)]) for k in (0, 1))
+        return g, ((dx[0], dy[0]), (dx[1], dy[1]))
+
+    def display_point(self, dx, dy, ax, ay, xp=np):
+        """The display point X (relative to the eye's axis) seen at perceived point D through pupil
+        point A, and the film weight ``|dX/dD|``: the landing inverted at fixed A (module doc);
+        ``(X_x, X_y, weight)``, NumPy or Dr.Jit arrays (the ``zernike_eye`` sensor)."""
+        b, d = self.blur_factor, self.distance_mm
+        if self.field_table is None:
+            gx, gy = self.wavefront_gradient_display(ax, ay, xp)
+            return dx + ax * b - d * gx, dy + ay * b - d * gy, 1.0
+        x0, y0 = dx + ax * b, dy + ay * b
+        gx, gy = self._field_gradient(ax, ay, x0, y0, xp)
+        xx, xy = x0 - d * gx, y0 - d * gy
+        for _ in range(NEWTON_STEPS):           # F(X) = X - X_0 + d_o grad W(A; X) = 0, J = I + d_o dgradW/dX
+            (gx, gy), ((gxx, gxy), (gyx, gyy)) = self._field_gradient(ax, ay, xx, xy, xp, jacobian=True)
+            fx, fy = xx - x0 + d * gx, xy - y0 + d * gy
+            det = (1.0 + d * gxx) * (1.0 + d * gyy) - (d * gxy) * (d * gyx)
+            xx, xy = (xx - ((1.0 + d * gyy) * fx - d * gxy * fy) / det,
+                      xy - ((1.0 + d * gxx) * fy - d * gyx * fx) / det)
+        _, ((gxx, gxy), (gyx, gyy)) = self._field_gradient(ax, ay, xx, xy, xp, jacobian=True)
+        return xx, xy, 1.0 / ((1.0 + d * gxx) * (1.0 + d * gyy) - (d * gxy) * (d * gyx))
 
     def wavefront_error_mm(self, pupil_xy) -> np.ndarray:
         """The phase plate's W (mm) at display-frame pupil points (no thin-lens defocus)."""
         a = np.asarray(pupil_xy, dtype=float)
         r = self.pupil_radius_mm
         ox, oy = zk.display_to_osa(a[..., 0] / r, a[..., 1] / r)
-        return zk.wavefront(self._extra_mm, ox, oy)
+        return zk.wavefront(self._plate_mm, ox, oy)
 
     def landing_xy(self, ax, ay, xx, xy, xp=np):
-        """``P = X - A (1 - d_o/d_f) + d_o grad W(A)`` per component (operators only)."""
+        """``P = X - A (1 - d_o/d_f) + d_o grad W(A)`` per component (with a field table ``grad W(A; X)``,
+        X relative to the eye's axis)."""
         b, d = self.blur_factor, self.distance_mm
-        gx, gy = self.wavefront_gradient_display(ax, ay, xp)
+        if self.field_table is None:
+            gx, gy = self.wavefront_gradient_display(ax, ay, xp)
+        else:
+            gx, gy = self._field_gradient(ax, ay, xx, xy, xp)
         return xx - ax * b + d * gx, xy - ay * b + d * gy
 
     def wavefront_slope(self, pupil_xy) -> np.ndarray:
@@ -140,9 +223,15 @@ class ZernikeEye(ThinLensEye):
         -------
         ndarray
         """
+        return self.zernike_at((0.0, 0.0), n_terms)
+
+    def zernike_at(self, field_deg=(0.0, 0.0), n_terms: int = 28) -> np.ndarray:
+        """:meth:`zernike_um` at field angles ``(x, y)`` degrees: with a field table its interpolated
+        wavefront there (refused beyond the table), else the same everywhere."""
+        plate = self._plate_um(field_deg)
         c = np.zeros(int(n_terms))
-        k = min(c.size, self._extra_um.size)
-        c[:k] = self._extra_um[:k]
+        k = min(c.size, plate.size)
+        c[:k] = plate[:k]
         if c.size > 4:
             c[4] += self.defocus_um()
         return c
@@ -164,7 +253,8 @@ class ZernikeEye(ThinLensEye):
 
     def _params(self) -> dict:
         p = super()._params()
-        p.update(zernike_um=self._given_um, cylinder_d=self.cylinder_d, axis_deg=self.axis_deg)
+        p.update(zernike_um=self._given_um, cylinder_d=self.cylinder_d, axis_deg=self.axis_deg,
+                 field=None if self.field_table is None else self.field_table.rows())
         return p
 
     def __repr__(self) -> str:

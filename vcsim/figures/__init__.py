@@ -31,6 +31,7 @@ FIGURES = {
     "zernike-terms": "vcsim.figures.zernike_terms",
     "astigmatism-range": "vcsim.figures.astigmatism_range",
     "diffraction": "vcsim.figures.diffraction",
+    "field": "vcsim.figures.field",
 }
 FIGURE_OUTPUTS = ("png", "csv", "json")     # each figure writes NAME.png, NAME.csv, NAME.json
 

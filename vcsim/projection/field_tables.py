@@ -1,5 +1,6 @@
 """The projection of an eye that differs across the field (:func:`traced_matrix`): a schematic eye
-traced at every pinhole, its real pupil included.
+traced at every pinhole, its real pupil included, or a Zernike eye measured across the field (its
+interpolated wavefront at every pinhole, :class:`vcsim.eyes.field.TableLanding`).
 
 The landing of a ray now depends on the display point it comes from as well as its pupil point:
 ``P(A, H + u) = H + u + s(A; H)`` for a hole centred on H (:class:`vcsim.eyes.field.FieldLanding`;
@@ -149,12 +150,13 @@ def _compact(tables: list[sp.csr_matrix], axis: _Axis, cell_lo, n_cell: int, px_
 def traced_matrix(hardware, quad: Quadrature, dtype) -> sp.csr_matrix:
     """The explicit CSR projection matrix of ``hardware``'s traced eye (module doc)."""
     quad = dataclasses.replace(quad, subsamples=quad.field_subsamples)
-    cfg, eye, field = hardware.cfg, hardware.eye, hardware.field_landing
+    cfg, field = hardware.cfg, hardware.field_landing
     p, k = cfg.panel.pitch_mm, cfg.mask.pixels_per_pinhole
     kp, s, a = k * p, cfg.mask.pinhole_size_mm, cfg.eye.pupil_mm
     half_emit = 0.5 * p * math.sqrt(cfg.panel.fill_factor)
-    ex, ey, d_o = eye.pupil_position_mm
     ox, oy = cfg.eye.offset_x_mm, cfg.eye.offset_y_mm
+    cx, cy, d_o = hardware.pupil_centre_mm
+    ex, ey = cx - ox, cy - oy
     # ---- holes: square ones exactly, round ones by hole cells ----
     if cfg.mask.pinhole_shape == "square":
         hole_edges, hole_weight = np.array([-s / 2, s / 2]), np.ones((1, 1))

@@ -118,7 +118,7 @@ class LightFieldProjection:
         self.perceived_shape = (cfg.lightfield_height, cfg.lightfield_width)
         self.pattern_shape = (cfg.panel.height_px, cfg.panel.width_px)
         require_memory(hardware)
-        if hardware.field == "traced":           # a schematic eye traced at every pinhole
+        if hardware.field_landing is not None:   # an eye followed across the field, at every pinhole
             self.eye, self.field, self.wave, self._terms = None, hardware.field_landing, None, None
             self._matrix = traced_matrix(hardware, quad, dtype)
             self._blocks = row_blocks(self._matrix)

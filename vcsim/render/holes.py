@@ -56,17 +56,19 @@ def perceived_positions(mi, model, eye, x, y, ax, ay):
     The thin-lens and Zernike eyes are isoplanatic (``P - X`` does not depend on X), so their
     landing is evaluated at X itself in the rays' precision: for the thin lens exactly the
     arithmetic of ``X - A (1 - d_o/d_f)``. The schematic eye traces X relative to its axis (the
-    eye's offset), in double precision (on NumPy for a turned eye).
+    eye's offset), in double precision (on NumPy for a turned eye), and so does a Zernike eye
+    measured across the field (on NumPy: its wavefront interpolated at each X).
     """
     from vcsim.eyes import ThinLensEye
-    if isinstance(model, ThinLensEye):                  # ZernikeEye is one too: isoplanatic
+    field_table = getattr(model, "field_table", None)
+    if isinstance(model, ThinLensEye) and field_table is None:     # ZernikeEye is one too: isoplanatic
         px, py = model.landing_xy(ax, ay, x, y)
         return np.array(px), np.array(py)
     from vcsim.eyes.surfaces import drjit_namespace
-    if model.gaze.turned:
+    if field_table is not None or model.gaze.turned:
         a = np.stack([np.array(ax, dtype=float), np.array(ay, dtype=float)], axis=-1)
         xy = np.stack([np.array(x, dtype=float) - eye.offset_x_mm, np.array(y, dtype=float) - eye.offset_y_mm], -1)
-        p, _ = model.landing_valid(a, xy, clip_stop=True)
+        p = model.landing(a, xy) if field_table is not None else model.landing_valid(a, xy, clip_stop=True)[0]
         return p[:, 0] + eye.offset_x_mm, p[:, 1] + eye.offset_y_mm
     f64 = mi.Float64
     px, py = model.landing_xy(f64(ax), f64(ay), f64(x) - eye.offset_x_mm, f64(y) - eye.offset_y_mm,

@@ -358,14 +358,19 @@ def sensor_xml(source, film: Film, eye_key: str | None = None) -> str:
     handed = "" if eye_key is None else f'        <string name="eye_key" value="{eye_key}"/>\n'
     if eye.model == "zernike":
         coeffs = ", ".join(_num(c) for c in model.wavefront_um)
-        return (f'    <!-- eye: Zernike, thin lens focused at {model.base_focus_mm:.6g} mm plus the OSA wavefront '
-                f'[{coeffs}] um, pupil {eye.pupil_mm} mm at {eye.distance_mm} mm; {where}.\n'
+        table = model.field_table
+        measured = "" if table is None else (
+            f'        <string name="field_table" value={quoteattr(json.dumps(model.plate_rows()))}/>\n')
+        wavefront = (f"the OSA wavefront [{coeffs}] um" if table is None else
+                     f"the OSA wavefront measured at {len(table.rows())} field points (on the axis [{coeffs}] um)")
+        return (f'    <!-- eye: Zernike, thin lens focused at {model.base_focus_mm:.6g} mm plus {wavefront}, '
+                f'pupil {eye.pupil_mm} mm at {eye.distance_mm} mm; {where}.\n'
                 f'         vcsim Python plugin: load after `import vcsim.render` (not with `mitsuba` alone) -->\n'
                 f'    <sensor type="{plugin}">\n'
                 f'        <float name="aperture_radius" value="{_num(eye.pupil_mm / 2)}"/>\n'
                 f'        <float name="focus_distance" value="{_num(model.base_focus_mm)}"/>\n'
                 f'        <float name="distance" value="{_num(eye.distance_mm)}"/>\n'
-                f'        <string name="zernike_um" value="{coeffs}"/>\n'
+                f'        <string name="zernike_um" value="{coeffs}"/>\n' + measured +
                 f'        <float name="fov" value="{_num(film.fov_x_deg)}"/>\n'
                 f'        <float name="far_clip" value="{far}"/>\n'
                 + handed + _lookat(eye) + _film_xml(film))

@@ -26,7 +26,9 @@ aperture sample; its weight is the Jacobian ``|d(A, X) / d(D, s)|`` over the sam
 normalised by the pupil area, so that a film pixel's mean is the same integral over the pixel:
 
 * ``zernike_eye``: A = the aperture sample on the pupil disk, X = D + A beta - d_o grad W(A) (the
-  contract inverted at fixed A). ``dX = dD`` at fixed A, so the weight is 1.
+  contract inverted at fixed A). ``dX = dD`` at fixed A, so the weight is 1; measured across the
+  field, W depends on X: X solves ``X = D + A beta - d_o grad W(A; X)`` and the weight is
+  ``|dX/dD| = 1 / det(I + d_o d grad W / dX)``.
 * ``schematic_eye``: the ray starts on the retina and is traced out of the eye; its (A, X) is where
   the object-space ray crosses the entrance-pupil and display planes. Etendue is conserved, so
   ``dA dX = (d_o^2 / cos^4 theta_o) n_v^2 |cos theta_q| cos theta_e / (|n_z| r^2) |dq/dD| dD de``
@@ -275,6 +277,10 @@ ZERNIKE_DOC = """Zernike eye (:monosp:`zernike_eye`)
    - |string|
    - OSA/ANSI coefficients c_0, c_1, ... of the phase plate (micrometres, comma separated; a
      cylinder already converted to c_2^-2, c_2^2), relative to the thin lens.
+ * - field_table
+   - |string|
+   - Optional: the wavefront measured across the field, JSON rows ``{"x_deg", "y_deg",
+     "zernike_um"}`` (:mod:`vcsim.eyes.field_table`); ``zernike_um`` is then its value on the axis.
  * - fov
    - |float|
    - Horizontal field of view (degrees) of the film, as ``thinlens`` with ``fov_axis = x``.
@@ -286,7 +292,9 @@ The thin lens of :class:`vcsim.eyes.ZernikeEye` plus its wavefront as a thin pha
 pupil. The film sample gives the perceived point D, the aperture sample the pupil point A
 (concentric map, as ``thinlens``); the ray is A -> X with X = D + A (1 - d_o/d_f) - d_o grad W(A),
 exactly the ray whose perceived position the contract puts at D. The weight is 1 (at fixed A the
-map X -> D is a translation). With only c_2^0 it is ``thinlens`` at the equivalent focus. Needs
+map X -> D is a translation). With a field table W is the one of X itself, X is solved by Newton
+steps and the weight is ``|dX/dD|`` (:meth:`vcsim.eyes.ZernikeEye.display_point`). With only c_2^0
+it is ``thinlens`` at the equivalent focus. Needs
 ``import vcsim.render`` before the scene loads (a Python plugin).
 """
 
@@ -399,8 +407,9 @@ def _zernike_class(mi, dr, base):
             coeffs = [float(v) for v in str(props.get("zernike_um", "")).replace(",", " ").split()]
             pupil = 2.0 * _required(props, "aperture_radius", "zernike_eye")
             focus = _required(props, "focus_distance", "zernike_eye")
-            self.eye = _eye_of(props, "zernike_eye", pupil,
-                               lambda: ZernikeEye(pupil, self.distance, focus_mm=focus, zernike_um=coeffs))
+            measured = json.loads(str(props["field_table"])) if "field_table" in props else None
+            self.eye = _eye_of(props, "zernike_eye", pupil, lambda: ZernikeEye(
+                pupil, self.distance, focus_mm=focus, **({"field": measured} if measured else {"zernike_um": coeffs})))
             self.m_needs_sample_3 = True
 
         def sample_ray(self, time, sample1, sample2, sample3, active=True):
@@ -408,15 +417,13 @@ def _zernike_class(mi, dr, base):
             dx, dy = _perceived_point(self, sample2)
             disk = mi.warp.square_to_uniform_disk_concentric(sample3) * self.eye.pupil_radius_mm
             ax, ay = -disk.x, disk.y                     # display axes: local x is the display's -x
-            # ---- the ray the contract sees at D: X = D + A beta - d_o grad W(A) ----
-            eye = self.eye
-            gx, gy = eye.wavefront_gradient_display(ax, ay, dr)
-            xx = dx + ax * eye.blur_factor - eye.distance_mm * gx
-            xy = dy + ay * eye.blur_factor - eye.distance_mm * gy
+            # ---- the ray the contract sees at D: X = D + A beta - d_o grad W(A; X) ----
+            xx, xy, jacobian = self.eye.display_point(dx, dy, ax, ay, dr)
             # ---- to the world (local: x = -display x, z towards the display) ----
             o = mi.Point3f(disk.x, disk.y, 0.0)
-            d = dr.normalize(mi.Vector3f(-xx - disk.x, xy - disk.y, eye.distance_mm))
-            return self._world_ray(time, sample1, active, o, d)
+            d = dr.normalize(mi.Vector3f(-xx - disk.x, xy - disk.y, self.eye.distance_mm))
+            ray, weight = self._world_ray(time, sample1, active, o, d)
+            return ray, weight * jacobian
 
         def to_string(self):
             return f"ZernikeEye[{self.eye!r}, film {2 * self.half_x:.6g} x {2 * self.half_y:.6g} mm]"

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from vcsim.config import DisplayConfig
+from vcsim.config.values import MAX_FIELD_DEG
 from vcsim.errors import VcsimError
 from vcsim.eyes import eye_fourier_psf, eye_model, geometric_psf
 from vcsim.eyes import zernike as zk
@@ -27,7 +28,6 @@ FIELD_NOTES = {"traced": "the analytic solver traces this eye across the field (
                           "point's own wavefront (vcsim eye --field-deg X Y prints it)",
                "on-axis": "the analytic solver reduces this eye to its on-axis wavefront (eye.field = on-axis) and "
                           "ignores how it changes across the field"}
-MAX_FIELD_DEG = 60.0
 SAMPLES_PER_LAMBDA_OVER_D = 4
 PSF_OUTPUTS = ("psf_geometric.exr", "psf_fourier.exr", "psf_geometric.png", "psf_fourier.png", "psf.png",
                "psf.json")

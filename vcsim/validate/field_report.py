@@ -21,6 +21,8 @@ CASE_COLOURS = {"conventional": "#7f7f7f", "uncorrected": "#d62728", "prefiltere
 def believed_eye(m: dict) -> str:
     """The analytic side's eye in a few words."""
     eye = m["model"]["eye"]
+    if eye["model"] == "zernike" and eye.get("field"):
+        return f"Zernike eye measured at {len(eye['field'])} field points"
     if eye["model"] != "schematic":
         return f"{eye['model']} eye (the same across the field)"
     if eye.get("field", "traced") == "on-axis":
@@ -74,8 +76,10 @@ def field_section(m: dict) -> str:
 
 
 def field_line(m: dict) -> str | None:
-    """What ``vcsim validate`` prints about the field for a schematic eye (None for the others)."""
-    if m["hardware"]["eye"]["model"] != "schematic":
+    """What ``vcsim validate`` prints about the field for an eye that varies across it (schematic, a
+    measured Zernike eye; None for the others)."""
+    eye = m["hardware"]["eye"]
+    if eye["model"] != "schematic" and not eye.get("field"):
         return None
     f = m["prefiltered"]["field"]
     rings = [r for r in f.get("rings", []) if r["cells"]]

@@ -24,11 +24,14 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
+from vcsim.config.values import coerce
 from vcsim.errors import VcsimError, one_line
 from vcsim.eyes.build import MODELS as EYE_MODELS
 from vcsim.eyes.build import build_eye, eye_model, eye_spec
+from vcsim.eyes.field_table import FieldTable
 from vcsim.eyes.navarro import accommodation_for_focus
 
 PRESETS = ("ipod-touch4", "tablet-300ppi", "ipod-touch4-camera")
@@ -37,7 +40,6 @@ SUBPIXEL_LAYOUTS = ("none", "rgb-stripes")
 DIFFRACTION_MODELS = ("none", "wave")
 MAX_DIFFRACTION_ANGLE = 0.25   # lambda / s: beyond it (14 deg) a hole's spread is no longer paraxial
 FOCUS_KEYS = {"focus_mm", "prescription_d", "accommodation_d"}   # one of them says where the eye focuses
-MAX_ZERNIKE_TERMS = 66     # j = 0 ... 65, radial orders up to 10
 VISIBLE_NM = (380.0, 780.0)
 MIN_LENGTH_MM = 1e-3       # one micron: the smallest length a config may hold
 MAX_INDEX = 4.0            # no transparent solid has a visible-light refractive index above this
@@ -105,7 +107,9 @@ class EyeConfig:
     * ``thin-lens`` (default): an ideal lens focused at ``focus_mm``;
     * ``zernike``: the thin lens plus a wavefront error, ``zernike_um`` (OSA/ANSI Z80.28 single
       index from j = 0, micrometres over the pupil radius ``pupil_mm / 2``), and a clinical
-      ``cylinder_d`` at ``axis_deg`` (power-vector terms added);
+      ``cylinder_d`` at ``axis_deg`` (power-vector terms added); or, instead of ``zernike_um``, the
+      wavefront measured across the field, ``field`` (``[[eye.field]]``: x_deg, y_deg, zernike_um
+      per point; :mod:`vcsim.eyes.field_table`), interpolated between the points;
     * ``schematic``: an aspheric schematic eye traced surface by surface: the Navarro eye, or the
       ``surface`` table (``[[eye.surface]]``: radius_mm, conic, thickness_mm, index or material,
       is_stop, semi_diameter_mm) for another eye or a camera lens. ``accommodation_d`` may be
@@ -141,7 +145,7 @@ class EyeConfig:
     wavelength_nm: float = 555.0
     chromatic: bool = False
     surface: tuple = ()
-    field: str | None = None
+    field: str | tuple | None = None
     gaze_deg: tuple[float, ...] | None = None
     fixation_mm: tuple[float, ...] | None = None
     rotation_centre_mm: float | None = None
@@ -246,90 +250,15 @@ class DisplayConfig:
 _SECTIONS = {"panel": PanelConfig, "mask": MaskConfig, "spacer": SpacerConfig, "eye": EyeConfig,
              "optics": OpticsConfig}
 _OPTIONAL_SECTIONS = {"optics"}
-_INT_FIELDS = {"width_px", "height_px", "pixels_per_pinhole"}
-_STR_FIELDS = {"pinhole_shape", "subpixels", "model", "diffraction", "field"}
-_BOOL_FIELDS = {"chromatic"}
-_LIST_FIELDS = {"zernike_um": MAX_ZERNIKE_TERMS, "primaries_nm": 3, "gaze_deg": 2, "fixation_mm": 2}
 _MODEL_KEYS = {"zernike": ("zernike_um", "cylinder_d", "axis_deg"),     # keys only these models take
-               "schematic": ("accommodation_d", "surface", "field", "gaze_deg", "fixation_mm",
-                             "rotation_centre_mm")}
+               "schematic": ("accommodation_d", "surface", "gaze_deg", "fixation_mm", "rotation_centre_mm")}
 FIELD_MODES = ("traced", "on-axis")
-_SURFACE_KEYS = {"radius_mm", "conic", "thickness_mm", "index", "material", "is_stop", "semi_diameter_mm",
-                 "name"}
 _TOP_KEYS = {"name", "description"}
 
 
 def _allowed_keys(section: str) -> set[str]:
     keys = {f.name for f in dataclasses.fields(_SECTIONS[section])}
     return keys | ({"prescription_d"} if section == "eye" else set())
-
-
-def _coerce(section: str, key: str, value):
-    where = f"{section}.{key}"
-    if key in _LIST_FIELDS:
-        if not isinstance(value, list):
-            raise VcsimError(f"{where} must be a list of numbers, e.g. [0, 0, 0, 0, 0.2] (got {value!r})")
-        if len(value) > _LIST_FIELDS[key]:
-            raise VcsimError(f"{where} has {len(value)} entries; at most {_LIST_FIELDS[key]}")
-        return tuple(_number(f"{where}[{i}]", v) for i, v in enumerate(value))
-    if key == "surface":
-        return _surfaces(value)
-    if key in _BOOL_FIELDS:
-        if not isinstance(value, bool):
-            raise VcsimError(f"{where} must be true or false (got {value!r})")
-        return value
-    if isinstance(value, list):
-        raise VcsimError(f"{where} must be a single value, not a list (got {value!r})")
-    if key in _STR_FIELDS:
-        if not isinstance(value, str):
-            raise VcsimError(f"{where} must be a string (got {value!r})")
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise VcsimError(f"{where} must be a number (got {value!r})")
-    if key in _INT_FIELDS:
-        if not math.isfinite(value) or float(value) != int(value):
-            raise VcsimError(f"{where} must be a whole number (got {value!r})")
-        return int(value)
-    value = float(value)
-    if math.isnan(value) or (math.isinf(value) and key != "focus_mm"):
-        raise VcsimError(f"{where} must be finite (got {value!r})")
-    return value
-
-
-def _number(where: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise VcsimError(f"{where} must be a number (got {value!r})")
-    if not math.isfinite(value):
-        raise VcsimError(f"{where} must be finite (got {value!r})")
-    return float(value)
-
-
-def _surfaces(rows) -> tuple:
-    """``[[eye.surface]]`` rows: a list of tables, each with known keys and typed values."""
-    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
-        raise VcsimError("eye.surface must be a list of tables ([[eye.surface]] in TOML)")
-    out = []
-    for i, row in enumerate(rows):
-        bad = set(row) - _SURFACE_KEYS
-        if bad:
-            raise VcsimError(f"eye.surface[{i}] has an unknown key {sorted(bad)[0]!r} "
-                             f"(known: {', '.join(sorted(_SURFACE_KEYS))})")
-        clean = {}
-        for key, value in row.items():
-            if key in ("material", "name"):
-                if not isinstance(value, str):
-                    raise VcsimError(f"eye.surface[{i}].{key} must be a string (got {value!r})")
-                clean[key] = value
-            elif key == "is_stop":
-                if not isinstance(value, bool):
-                    raise VcsimError(f"eye.surface[{i}].is_stop must be true or false (got {value!r})")
-                clean[key] = value
-            elif key in ("radius_mm", "semi_diameter_mm") and value == math.inf:   # flat / unlimited
-                clean[key] = math.inf
-            else:
-                clean[key] = _number(f"eye.surface[{i}].{key}", value)
-        out.append(clean)
-    return tuple(out)
 
 
 def from_dict(data: dict, name: str = "") -> DisplayConfig:
@@ -346,7 +275,7 @@ def from_dict(data: dict, name: str = "") -> DisplayConfig:
         if bad:
             known = ", ".join(sorted(_allowed_keys(section)))
             raise VcsimError(f"unknown key {section}.{sorted(bad)[0]} (known: {known})")
-        values = {k: _coerce(section, k, v) for k, v in raw.items()}
+        values = {k: coerce(section, k, v) for k, v in raw.items()}
         if section == "eye":
             values = _resolve_focus(values)
             if values.get("model") == "schematic":
@@ -511,6 +440,8 @@ def _validate_optics(cfg: DisplayConfig) -> None:
     _require(e.model != "schematic" or e.field == "on-axis",
              "optics.diffraction = 'wave' is not modelled for a schematic eye traced across the field "
              "(eye.field = 'traced', its default): set eye.field = 'on-axis' to solve with diffraction")
+    _require(e.model != "zernike" or not e.field, "optics.diffraction = 'wave' is not modelled for a Zernike eye "
+             "measured across the field ([[eye.field]]): give its on-axis wavefront as eye.zernike_um instead")
     _require(m.pinhole_shape == "square", "optics.diffraction = 'wave' needs square pinholes "
              f"(mask.pinhole_shape = {m.pinhole_shape!r}): a round hole's diffraction does not separate per axis")
     longest = max((*p.primaries_nm, e.wavelength_nm) if e.chromatic else (e.wavelength_nm,))
@@ -553,12 +484,13 @@ def _validate_eye(cfg: DisplayConfig) -> None:
     if e.model != "schematic":
         _require(e.accommodation_d is None, f"eye.accommodation_d applies to the schematic model, not {e.model!r}")
         _require(not e.surface, f"eye.surface applies to the schematic model, not {e.model!r}")
-        for key in ("field", "gaze_deg", "fixation_mm", "rotation_centre_mm"):
+        for key in ("field", "gaze_deg", "fixation_mm", "rotation_centre_mm")[e.model == "zernike":]:
             _require(getattr(e, key) is None, f"eye.{key} applies to a schematic eye, not {e.model!r} (the "
                      f"{e.model} eye is the same at every field point: it has no field to trace or turn in)")
     else:
         _require(e.field is None or e.field in FIELD_MODES,
-                 f"eye.field must be one of {', '.join(repr(m) for m in FIELD_MODES)} (got {e.field!r})")
+                 f"eye.field of a schematic eye must be one of {', '.join(repr(m) for m in FIELD_MODES)} (got "
+                 f"{e.field!r}; a table of measured field points belongs to a Zernike eye)")
         _require(e.gaze_deg is None or e.fixation_mm is None, "give eye.gaze_deg or eye.fixation_mm, not both")
         _require(e.field != "on-axis" or (not any(e.gaze_deg or ()) and e.fixation_mm is None),
                  "a turned eye (eye.gaze_deg, eye.fixation_mm) has no on-axis reduction (eye.field = 'on-axis'): "
@@ -571,16 +503,27 @@ def _validate_eye(cfg: DisplayConfig) -> None:
     _require(abs(e.cylinder_d) <= MAX_REFRACTION_D,
              f"eye.cylinder_d = {e.cylinder_d:g} D is beyond +-{MAX_REFRACTION_D:g} D: no eye or lens has such a "
              "cylinder")
-    for j, c in enumerate(e.zernike_um):
-        _require(abs(c) <= MAX_ZERNIKE_UM, f"eye.zernike_um[{j}] = {c:g} um is beyond +-{MAX_ZERNIKE_UM:g} um: "
-                 "no measured eye has a wavefront error of a tenth of a millimetre")
-    if e.zernike_um:
-        from vcsim.eyes.zernike import power_vector
-        refraction = dict(zip(("M", "J0", "J45"), power_vector(e.zernike_um, e.pupil_mm / 2)))
-        for name, value in refraction.items():
-            _require(abs(value) <= MAX_REFRACTION_D,
-                     f"eye.zernike_um gives a refraction {name} = {value:.4g} D over the {e.pupil_mm:g} mm pupil, "
-                     f"beyond +-{MAX_REFRACTION_D:g} D: no eye has it")
+    wavefronts = [("eye.zernike_um", e.zernike_um)] + [(f"eye.field[{i}].zernike_um", row["zernike_um"])
+                                                       for i, row in enumerate(e.field or ()) if isinstance(row, dict)]
+    for where, coefficients in wavefronts:
+        for j, c in enumerate(coefficients):
+            _require(abs(c) <= MAX_ZERNIKE_UM, f"{where}[{j}] = {c:g} um is beyond +-{MAX_ZERNIKE_UM:g} um: "
+                     "no measured eye has a wavefront error of a tenth of a millimetre")
+        if coefficients:
+            from vcsim.eyes.zernike import power_vector
+            refraction = dict(zip(("M", "J0", "J45"), power_vector(coefficients, e.pupil_mm / 2)))
+            for name, value in refraction.items():
+                _require(abs(value) <= MAX_REFRACTION_D, f"{where} gives a refraction {name} = {value:.4g} D over "
+                         f"the {e.pupil_mm:g} mm pupil, beyond +-{MAX_REFRACTION_D:g} D: no eye has it")
+    if e.model == "zernike" and e.field is not None:
+        _require(isinstance(e.field, tuple), f"eye.field of a Zernike eye is a table of measured field points "
+                 f"([[eye.field]]: x_deg, y_deg, zernike_um), not {e.field!r}")
+        _require(not e.zernike_um, "give eye.zernike_um or an [[eye.field]] table, not both (the table's point on "
+                 "the axis is the on-axis wavefront)")
+        corners = [[x * cfg.width_mm / 2 - e.offset_x_mm, y * cfg.height_mm / 2 - e.offset_y_mm]
+                   for x in (-1, 1) for y in (-1, 1)]
+        FieldTable(e.field).require_inside(np.degrees(np.arctan(np.array(corners) / e.distance_mm)),
+                                           "the display's corner")
 
 
 # ---- loading ---------------------------------------------------------------------------
