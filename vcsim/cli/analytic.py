@@ -21,6 +21,7 @@ from vcsim.cli.arguments import (
     read_target,
     wavelength,
 )
+from vcsim.errors import VcsimError
 from vcsim.util.outputs import json_text
 
 
@@ -115,6 +116,12 @@ def cmd_forward(args) -> None:
 def cmd_solve(args) -> None:
     from vcsim.images.io import write_exr
     from vcsim.solvers.methods import format_outcome, solve_method
+    if args.method == "photograph":
+        from vcsim.cli.photographs import solve_through_the_photograph
+        return solve_through_the_photograph(args)
+    for option in ("init", "budget"):
+        if getattr(args, option) is not None:
+            raise VcsimError(f"--{option} applies to --method photograph, not {args.method}")
     stem = Path(args.out).with_suffix("")
     layer_paths = [f"{stem}.layer{i + 1}.exr" for i in range(args.layers)] if args.method == "multilayer" else []
     with outputs_of(args) as out:
@@ -159,18 +166,23 @@ def parse_solve(sub) -> None:
     p.add_argument("--out", required=True, help="panel pattern, EXR")
     p.add_argument("--perceived", help="also write the predicted perceived image (EXR)")
     p.add_argument("--bias", type=number, default=0.0, help="bias b of Eq. 7.4 (default 0)")
-    p.add_argument("--method", default="fast", choices=SOLVE_METHODS,
+    p.add_argument("--method", default="fast", choices=(*SOLVE_METHODS, "photograph"),
                    help="fast, lbfgsb: light-field prefilter (panel pattern; default fast); inverse, wiener, "
                         "richardson-lucy, gradient-prior: single-layer prefilter for a conventional display "
                         "(an image at the light-field resolution); multilayer: layer images; predistortion: "
-                        "ray-traced light-field panel pattern (Pamplona et al. 2012)")
+                        "ray-traced light-field panel pattern (Pamplona et al. 2012); photograph: refined through "
+                        "the Mitsuba photograph by Dr.Jit's gradients (docs/solvers.md)")
     p.add_argument("--negative-light", action="store_true",
                    help="single-layer/multilayer: skip the min-max normalisation (Eq. 4.5) to show ringing")
     p.add_argument("--threshold", type=number, default=0.05,
                    help="inverse filter / multilayer: floor on |MTF| (Eq. 4.2; default 0.05)")
     p.add_argument("--snr", type=number, default=100.0, help="Wiener signal-to-noise ratio (Eq. 4.4; default 100)")
     p.add_argument("--iterations", type=count, default=None,
-                   help="Richardson-Lucy / gradient-prior iterations (default 30)")
+                   help="Richardson-Lucy / gradient-prior iterations (default 30); photograph: loop iterations "
+                        "(default 40, or as many as --budget allows)")
+    p.add_argument("--init", help="photograph: the panel pattern (EXR/PNG) the loop starts from (default the fast "
+                                  "light-field solve)")
+    p.add_argument("--budget", type=number, default=None, help="photograph: stop the loop after this many seconds")
     p.add_argument("--layers", type=count, default=2, help="multilayer: number of layers (default 2)")
     p.add_argument("--virtual", action="store_true",
                    help="multilayer: virtual layers synthesised by the light-field display (thesis 6.1.3)")

@@ -150,6 +150,15 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
                         help="film pixels per light-field cell on the display plane (default 3)")
 
 
+def add_estimator(parser: argparse.ArgumentParser, default: str) -> None:
+    """``--estimator holes|film`` and ``--samples`` (``--spp``): how a photograph is rendered."""
+    parser.add_argument("--estimator", default=default, choices=["holes", "film"],
+                        help=f"holes: trace only rays through pinholes; film: path-traced photographs "
+                             f"(default {default})")
+    parser.add_argument("--samples", "--spp", type=count, default=None,
+                        help="rays per cell (holes, default 1024) or samples per film pixel (film, default 256)")
+
+
 def add_passes(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--passes", type=count, default=8,
                         help="independent passes per render, for the variance (default 8, at least 2)")

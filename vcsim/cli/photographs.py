@@ -8,6 +8,7 @@ import numpy as np
 
 from vcsim.cli.arguments import (
     add_config,
+    add_estimator,
     add_force,
     add_passes,
     add_render_options,
@@ -24,7 +25,7 @@ from vcsim.cli.arguments import (
 )
 from vcsim.config import load_config
 from vcsim.errors import VcsimError
-from vcsim.util.outputs import REFERENCES, Outputs
+from vcsim.util.outputs import REFERENCES, Outputs, json_text
 
 
 def cmd_scene(args) -> None:
@@ -40,9 +41,41 @@ def cmd_scene(args) -> None:
     print(f"wrote {', '.join(str(path) for path, _ in files)}")
 
 
+def solve_through_the_photograph(args) -> None:
+    """``vcsim solve --method photograph``: the loop, then both patterns judged by one independent photograph."""
+    from vcsim.images.io import write_exr
+    from vcsim.render.loop import check_loop, solve_through_photograph
+    cfg = config_of(args)
+    target = read_target(args.target, cfg, args.resize)
+    init = read_pattern(args.init, cfg) if args.init else None
+    check_loop(cfg, target, iterations=args.iterations, budget_s=args.budget, init=init)
+    with outputs_of(args) as out:
+        pattern_path = out.file(args.out, "exr")
+        perceived_path = args.perceived and out.file(args.perceived, "exr")
+        result = solve_through_photograph(cfg, target, init=init, bias=args.bias, iterations=args.iterations,
+                                          budget_s=args.budget, progress=True)
+        write_exr(pattern_path, result.pattern)
+        if perceived_path:
+            write_exr(perceived_path, result.perceived)
+    report = {"method": "photograph", "iterations": result.iterations, "seconds": result.seconds,
+              "started_from": "--init " + args.init if args.init else "the fast light-field solve", **result.judged}
+    if args.json:
+        print(json_text(report))
+        return
+    judge = result.judged["loop"]
+    print(f"photograph loop: {result.iterations} iterations in {result.seconds:.1f} s, started from "
+          f"{report['started_from']}")
+    print(f"judged by an independent photograph (hole sampling, {judge['rays_per_cell']} rays per cell, seed "
+          f"{judge['seed']}; noise floor {judge['noise_floor_db']:.2f} dB):")
+    for name in ("start", "loop"):
+        j = result.judged[name]
+        print(f"  {name:<6} PSNR {j['psnr_db']:6.2f} dB  SSIM {j['ssim']:.3f}  contrast {j['contrast']:.3f}")
+    print(f"wrote {args.out}" + (f", {args.perceived}" if args.perceived else ""))
+
+
 def cmd_render(args) -> None:
     from vcsim.images.io import write_exr
-    from vcsim.render.photo import render_photograph
+    from vcsim.render import render_perceived
     stem = Path(args.output).with_suffix("")
     perceived_path = args.perceived or f"{stem}.perceived.exr"
     variance_path = args.variance or f"{stem}.variance.exr"
@@ -50,13 +83,14 @@ def cmd_render(args) -> None:
         staged = [out.file(path, "exr") for path in (args.output, perceived_path, variance_path)]
         cfg = config_of(args)
         pattern = read_pattern(args.pattern, cfg)
-        photo = render_photograph(cfg, pattern, spp=args.spp, seed=args.seed, passes=args.passes,
-                                  conventional=args.conventional, film_px_per_cell=args.film_px_per_cell,
-                                  variant=args.variant)
+        photo = render_perceived(cfg, pattern, estimator=args.estimator, samples=args.samples, seed=args.seed,
+                                 passes=args.passes, conventional=args.conventional,
+                                 film_px_per_cell=args.film_px_per_cell, variant=args.variant, holes_film=True)
         for path, image in zip(staged, (photo.film, photo.perceived, photo.variance)):
             write_exr(path, image)
     noise = float(np.sqrt(np.median(photo.variance)))
-    print(f"rendered {photo.film.shape[1]}x{photo.film.shape[0]} at {photo.spp} spp in {photo.seconds:.1f} s "
+    unit = "rays per cell (hole sampling)" if args.estimator == "holes" else "spp"
+    print(f"rendered {photo.film.shape[1]}x{photo.film.shape[0]} at {photo.spp} {unit} in {photo.seconds:.1f} s "
           f"({photo.variant}); median cell noise {noise:.4f}")
     print(f"wrote {args.output}, {perceived_path}, {variance_path}")
 
@@ -105,7 +139,7 @@ def parse_render(sub) -> None:
     p.add_argument("--variance", help="per-cell variance of the perceived image, EXR (default OUTPUT.variance.exr)")
     add_passes(p)
     p.add_argument("--conventional", action="store_true", help="a conventional display: no mask, no spacer")
-    p.add_argument("--spp", type=count, default=256, help="samples per film pixel (default 256)")
+    add_estimator(p, "film")
     add_render_options(p)
     add_force(p)
     p.set_defaults(func=cmd_render)
@@ -119,10 +153,7 @@ def parse_render(sub) -> None:
     p.add_argument("--model-set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override for the analytic model only (solve + predictions), not the rendered "
                         "hardware, e.g. --set spacer.index=1.49 --model-set spacer.index=1.0: the seed's air-gap model")
-    p.add_argument("--estimator", default="holes", choices=["holes", "film"],
-                   help="holes: trace only rays through pinholes (default); film: path-traced photographs")
-    p.add_argument("--samples", "--spp", type=count, default=None,
-                   help="rays per cell (holes, default 1024) or samples per film pixel (film, default 256)")
+    add_estimator(p, "holes")
     p.add_argument("--junit", metavar="FILE", help="also write JUnit XML (one test case per image) here")
     add_render_options(p)
     add_force(p)

@@ -76,14 +76,12 @@ def perceived_positions(mi, model, eye, x, y, ax, ay):
     return np.array(px) + eye.offset_x_mm, np.array(py) + eye.offset_y_mm
 
 
-def _trace_holes(mi, scene, hardware: Hardware, rows: np.ndarray, per_hole: int, seed: int,
-                 hole_mm: float, sub: int = 1) -> np.ndarray:
-    """Radiance summed per cell (h, w, 3) for ``per_hole`` rays through each hole in ``rows``;
-    with ``sub`` > 1 per sub-cell (h sub, w sub, 3), ``sub`` x ``sub`` squares per cell. The
-    hardware's eye says where each ray is perceived."""
+def hole_rays(mi, hardware: Hardware, rows: np.ndarray, per_hole: int, seed: int, hole_mm: float):
+    """``per_hole`` rays through each hole in ``rows``: a point X inside the hole, a point A on the
+    (sampled) pupil, stratified; returns ``(ray, x, y, ax, ay)`` (Dr.Jit)."""
     import drjit as dr
-    cfg, model = hardware.cfg, hardware.eye
-    w, h, kp, eye = cfg.lightfield_width, cfg.lightfield_height, cfg.pinhole_pitch_mm, cfg.eye
+    cfg, eye = hardware.cfg, hardware.cfg.eye
+    w, kp = cfg.lightfield_width, cfg.pinhole_pitch_mm
     n = len(rows) * w * per_hole
     sampler = mi.load_dict({"type": "independent"})
     sampler.seed(seed, n)
@@ -93,7 +91,6 @@ def _trace_holes(mi, scene, hardware: Hardware, rows: np.ndarray, per_hole: int,
     strata = math.isqrt(per_hole)
     col = mi.Float(hole % w)
     row = mi.Float(hole // w) + float(rows[0])
-    # ---- a point X inside the hole, a point A on the pupil disk ----
     u, jitter = sampler.next_2d(), sampler.next_2d()
     v = mi.Point2f((mi.Float(stratum % strata) + jitter.x) / strata, (mi.Float(stratum // strata) + jitter.y) / strata)
     x = -cfg.width_mm / 2 + (col + 0.5) * kp + (u.x - 0.5) * hole_mm
@@ -101,21 +98,37 @@ def _trace_holes(mi, scene, hardware: Hardware, rows: np.ndarray, per_hole: int,
     disk = mi.warp.square_to_uniform_disk_concentric(v) * (eye.pupil_mm / 2 * hardware.pupil_sampling)
     cx, cy, distance = hardware.pupil_centre_mm
     origin = mi.Point3f(cx + disk.x, cy + disk.y, distance)
-    ray = mi.Ray3f(origin, dr.normalize(mi.Point3f(x, y, 0.0) - origin))
-    radiance, _, _ = scene.integrator().sample(scene, sampler, ray)
-    # ---- where the eye model perceives the ray, and its cell ----
-    px, py = perceived_positions(mi, model, eye, x, y, disk.x, disk.y)
-    w, h = w * sub, h * sub
-    seen = np.isfinite(px) & np.isfinite(py)              # a schematic eye's ray may not reach the retina
+    return mi.Ray3f(origin, dr.normalize(mi.Point3f(x, y, 0.0) - origin)), x, y, disk.x, disk.y, sampler
+
+
+def ray_cells(mi, hardware: Hardware, x, y, ax, ay, sub: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Where the hardware's eye perceives each ray: its (sub-)cell index and whether it lands on
+    the display's cells (a schematic eye's ray may not reach the retina)."""
+    cfg = hardware.cfg
+    w, h, kp = cfg.lightfield_width * sub, cfg.lightfield_height * sub, cfg.pinhole_pitch_mm
+    px, py = perceived_positions(mi, hardware.eye, cfg.eye, x, y, ax, ay)
+    seen = np.isfinite(px) & np.isfinite(py)
     px, py = np.where(seen, px, -np.inf), np.where(seen, py, np.inf)
     with np.errstate(invalid="ignore"):
         c = np.floor((px + cfg.width_mm / 2) / (kp / sub))
         r = np.floor((cfg.height_mm / 2 - py) / (kp / sub))
     inside = seen & (c >= 0) & (c < w) & (r >= 0) & (r < h)
     c, r = np.where(inside, c, 0).astype(np.int64), np.where(inside, r, 0).astype(np.int64)
-    cell = (r * w + c)[inside]
+    return r * w + c, inside
+
+
+def _trace_holes(mi, scene, hardware: Hardware, rows: np.ndarray, per_hole: int, seed: int,
+                 hole_mm: float, sub: int = 1) -> np.ndarray:
+    """Radiance summed per cell (h, w, 3) for ``per_hole`` rays through each hole in ``rows``;
+    with ``sub`` > 1 per sub-cell (h sub, w sub, 3), ``sub`` x ``sub`` squares per cell. The
+    hardware's eye says where each ray is perceived."""
+    cfg = hardware.cfg
+    ray, x, y, ax, ay, sampler = hole_rays(mi, hardware, rows, per_hole, seed, hole_mm)
+    radiance, _, _ = scene.integrator().sample(scene, sampler, ray)
+    cell, inside = ray_cells(mi, hardware, x, y, ax, ay, sub)
+    w, h = cfg.lightfield_width * sub, cfg.lightfield_height * sub
     values = np.array(radiance).reshape(3, -1)[:, inside]
-    return np.stack([np.bincount(cell, weights=channel, minlength=w * h) for channel in values],
+    return np.stack([np.bincount(cell[inside], weights=channel, minlength=w * h) for channel in values],
                     axis=-1).reshape(h, w, 3)
 
 
