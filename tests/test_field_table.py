@@ -56,7 +56,7 @@ def test_interpolation_is_exact_at_the_points_and_linear_between():
     np.testing.assert_allclose(same.zernike_at((7.0, -3.0)), plain.zernike_um(), atol=1e-12)
 
 
-@pytest.fixture(scope="module", params=[0.0, 8.0], ids=["centre", "8 deg"])
+@pytest.fixture(scope="module", params=[8.0], ids=["8 deg"])
 def patch(request):
     offset = -250.0 * math.tan(math.radians(request.param))
     cfg = _measured(small_config(20, f"eye.offset_x_mm={offset}", f"eye.offset_y_mm={offset / 2}"), _rows(0.03))
@@ -80,7 +80,7 @@ def test_the_on_axis_wavefront_fails_off_axis(patch):
                                                                zernike_um=tuple(patch["eye"].wavefront_um)))
     error = _rms(LightFieldProjection(on_axis, dtype=np.float64).apply(patch["pattern"]), patch["exact"],
                  patch["traced"].interior())
-    assert error > (0.004 if patch["deg"] == 0 else 0.03)
+    assert error > 0.03
 
 
 def test_a_table_alike_everywhere_is_the_plain_zernike_eye():

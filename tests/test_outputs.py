@@ -151,9 +151,10 @@ def test_outputs_follow_the_umask(tmp_path):
     assert {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()} == {"j.xml": 0o640, "a.exr": 0o640}
 
 
-_CLAIM_AND_WAIT = ("import sys, time\n"
+_CLAIM_AND_WAIT = ("import signal, sys, time\n"
                    "from vcsim.util.outputs import Outputs, terminate_on_sigterm\n"
-                   "terminate_on_sigterm()\n"
+                   "signal.signal(signal.SIGINT, signal.default_int_handler)\n"   # Ctrl-C even when started in the
+                   "terminate_on_sigterm()\n"                                     # background (where it is ignored)
                    "with Outputs() as out:\n"
                    "    (out.folder(sys.argv[1]) / 'part.exr').write_bytes(b'x')\n"
                    "    print('staged', flush=True)\n"

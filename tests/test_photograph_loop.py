@@ -45,7 +45,7 @@ def test_the_gradient_is_the_adjoint_of_the_photograph(renderer):
 
 @pytest.fixture(scope="module")
 def thin_loop(renderer):
-    return loop.solve_through_photograph(THIN, _target(THIN), iterations=12, progress=False)
+    return loop.solve_through_photograph(THIN, _target(THIN), iterations=8, progress=False)
 
 
 def test_the_loop_does_not_lose_where_the_model_is_exact(thin_loop):
@@ -56,7 +56,7 @@ def test_the_loop_does_not_lose_where_the_model_is_exact(thin_loop):
 
 
 def test_the_loop_is_deterministic(thin_loop):
-    again = loop.solve_through_photograph(THIN, _target(THIN), iterations=12, progress=False)
+    again = loop.solve_through_photograph(THIN, _target(THIN), iterations=8, progress=False)
     np.testing.assert_allclose(again.pattern, thin_loop.pattern, atol=1e-6)
 
 

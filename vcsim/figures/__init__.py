@@ -32,6 +32,7 @@ FIGURES = {
     "astigmatism-range": "vcsim.figures.astigmatism_range",
     "diffraction": "vcsim.figures.diffraction",
     "field": "vcsim.figures.field",
+    "loop": "vcsim.figures.loop",
 }
 FIGURE_OUTPUTS = ("png", "csv", "json")     # each figure writes NAME.png, NAME.csv, NAME.json
 

@@ -18,7 +18,7 @@ the gradient estimate is unbiased, ``E[G] = grad f``; one seed for both would ad
 gradient (``E[R_s^T R_s] != R^T R``).
 
 Step and noise: the analytic operator P is the preconditioner. Each step is the Gauss-Newton step
-of f with the model's curvature, ``l <- clip(l - (2 P^T M P / |M| + eps D)^-1 G)`` (conjugate
+of f with the model's curvature, ``l <- clip(l - (2 (P^T M P + eps D) / |M|)^-1 G)`` (conjugate
 gradients on P, :data:`CG_STEPS`; ``eps D``, ``D = P^T 1``, holds still the pixels no cell sees):
 were the photograph exactly P, one step would land on the unconstrained least-squares solution;
 where it is not, the gradient G is the photograph's, so the loop's fixed points are the
@@ -65,7 +65,7 @@ BURN_IN = 0.5            # the first half of the iterates is not averaged
 JUDGE_SEED = 1_000_003   # the independent photograph's seed (the loop's are 1, 2, ... 2N)
 JUDGE_RAYS = 4096        # its rays per cell (16 passes)
 DEFAULT_ITERATIONS = 40
-PRECONDITIONER_EPS = 1e-2  # the curvature floor, times D = P^T 1 (1e-3 is faster but loses to noise)
+PRECONDITIONER_EPS = 3.0   # the curvature floor, times D = P^T 1 (0.5 is faster but loses to the renders noise)
 CG_STEPS = 20              # conjugate-gradient steps of each preconditioned step
 
 
@@ -80,7 +80,8 @@ class LoopResult:
     seconds: float
     history: list[float]          # the noisy forward renders' mean squared residual per iteration
     judged: dict                  # {"start": metrics, "loop": metrics} of the independent photographs
-    perceived: np.ndarray         # the loop pattern's independent photograph (perceived cells)
+    perceived: np.ndarray | None  # the loop pattern's independent photograph (perceived cells)
+    snapshots: list               # (iterations, seconds, pattern) at the checkpoints
 
 
 def check_loop(cfg, target: np.ndarray, *, iterations: int | None, budget_s: float | None, init=None) -> None:
@@ -157,7 +158,7 @@ def photograph_gradient(photo: _Photograph, pattern: np.ndarray, goal: np.ndarra
 
 
 def preconditioned(P, gradient: np.ndarray, mask: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """``(2 P^T M P / |M| + eps D)^-1 gradient`` by conjugate gradients (SciPy, :data:`CG_STEPS`) on
+    """``(2 (P^T M P + eps D) / |M|)^-1 gradient`` by conjugate gradients (SciPy, :data:`CG_STEPS`) on
     the analytic operator: the Gauss-Newton step of the photograph's objective with the model's
     curvature (``eps D``, D = P^T 1, keeps the unseen pixels still)."""
     from scipy.sparse.linalg import LinearOperator, cg
@@ -165,8 +166,8 @@ def preconditioned(P, gradient: np.ndarray, mask: np.ndarray, weight: np.ndarray
 
     def curvature(v):
         v = v.reshape(shape)
-        out = 2.0 / n * P.adjoint(np.where(mask, P.apply(v), 0.0)).astype(np.float64) + PRECONDITIONER_EPS * weight * v
-        return out.ravel()
+        seen = P.adjoint(np.where(mask, P.apply(v), 0.0)).astype(np.float64)
+        return (2.0 / n * (seen + PRECONDITIONER_EPS * weight * v)).ravel()
     step, _ = cg(LinearOperator((gradient.size,) * 2, matvec=curvature, dtype=np.float64), gradient.ravel(),
                  maxiter=CG_STEPS)
     return step.reshape(shape)
@@ -174,8 +175,8 @@ def preconditioned(P, gradient: np.ndarray, mask: np.ndarray, weight: np.ndarray
 
 def solve_through_photograph(source, target: np.ndarray, *, init: np.ndarray | None = None, bias: float = 0.0,
                              iterations: int | None = None, budget_s: float | None = None,
-                             rays_per_cell: int = LOOP_RAYS,
-                             seed: int = 0, progress: bool = True) -> LoopResult:
+                             rays_per_cell: int = LOOP_RAYS, seed: int = 0, checkpoints=(), judge: bool = True,
+                             progress: bool = True) -> LoopResult:
     """Refine a panel pattern through the photograph (module doc).
 
     Parameters
@@ -188,6 +189,9 @@ def solve_through_photograph(source, target: np.ndarray, *, init: np.ndarray | N
         :data:`DEFAULT_ITERATIONS` when neither is given).
     rays_per_cell : rays per cell of each render in the loop.
     seed : the loop's seeds are ``seed * 2**20 + 1, 2, ...``; the judge's :data:`JUDGE_SEED` + seed.
+    checkpoints : iteration counts at which to keep the pattern the loop holds (its running mean
+        once averaging has begun), with the seconds so far (``LoopResult.snapshots``).
+    judge : judge the start and the result by the independent photograph (``judged``, ``perceived``).
 
     Returns
     -------
@@ -205,7 +209,7 @@ def solve_through_photograph(source, target: np.ndarray, *, init: np.ndarray | N
     goal = scaled_target(target, bias)
     weight = P.column_sums().astype(np.float64)
     mi = use_variant()
-    started, history = time.perf_counter(), []
+    started, history, snapshots = time.perf_counter(), [], []
     x, average, averaged = start.copy(), np.zeros_like(start), 0
     bar = progress_bar(total=iterations or 0, desc="photograph loop", enabled=progress)
     with loaded_scene(mi, hardware, start) as scene:
@@ -222,15 +226,19 @@ def solve_through_photograph(source, target: np.ndarray, *, init: np.ndarray | N
             if k > BURN_IN * planned:       # the running mean of the later iterates
                 averaged += 1
                 average += (x - average) / averaged
+            if k in checkpoints:
+                snapshots.append((k, time.perf_counter() - started, (average if averaged else x).copy()))
             bar.set_postfix_str(f"forward render {metrics.db_of_mse(objective):.2f} dB (noisy)")
             bar.update(1)
     bar.close()
     pattern = average if averaged else x
     seconds = time.perf_counter() - started
+    if not judge:
+        return LoopResult(pattern, start, goal, k, seconds, history, {}, None, snapshots)
     (start_judged, _), (loop_judged, perceived) = (judge_by_photograph(hardware, p, goal, mask, seed)
                                                    for p in (start, pattern))
     return LoopResult(pattern, start, goal, k, seconds, history, {"start": start_judged, "loop": loop_judged},
-                      perceived)
+                      perceived, snapshots)
 
 
 def judge_by_photograph(hardware, pattern: np.ndarray, goal: np.ndarray, mask: np.ndarray,
