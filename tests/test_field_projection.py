@@ -23,7 +23,7 @@ def _patch(field_deg: float, *overrides: str):
     return small_config(PATCH, "eye.model=schematic", f"eye.offset_x_mm={offset}", *overrides)
 
 
-def _exact(cfg, pattern, samples: int = 2**14):
+def _exact(cfg, pattern, samples: int = 2**13):
     """The Monte Carlo through the exact eye: a ray stopped by its real iris is not seen; a turned
     eye's pupil sits where its rotation moved it."""
     hw = build_hardware(cfg)

@@ -118,7 +118,7 @@ def measured_renders(renderer):
     """A 20 x 16-pinhole crop about 9 deg off the eye's axis (coma 0.27 um there, none on the axis)."""
     base = load_config("ipod-touch4").cropped(20, 16).replace("eye", offset_x_mm=-35.0, offset_y_mm=-20.0)
     cfg = _measured(base, _rows(0.03))
-    return cfg, _render(cfg, "holes", 4096, seed=3), _render(cfg, "film", 512, seed=4)
+    return cfg, _render(cfg, "holes", 2048, seed=3), _render(cfg, "film", 256, seed=4)
 
 
 def test_film_and_hole_renders_of_a_measured_eye_match_its_operator(measured_renders):

@@ -1,7 +1,7 @@
 """``vcsim solve --method photograph`` (vcsim/render/loop.py): the gradient the loop uses is the
 adjoint of the photograph, the loop does not lose where the analytic model is exact (the thin
-lens), gains where it is not (the Navarro eye solved with its on-axis reduction), and is
-deterministic for a seed."""
+lens; where it is not, ``tests/test_figure_loop.py`` shows the gain), and is deterministic for a
+seed."""
 
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ from vcsim.images.targets import make_target
 from vcsim.projection import judged_cells, projection_for
 from vcsim.render import loop
 from vcsim.render.scene import loaded_scene
-from vcsim.solvers import solve
 
 THIN = load_config("ipod-touch4", ["panel.width_px=160", "panel.height_px=120"])
 
@@ -58,16 +57,6 @@ def test_the_loop_does_not_lose_where_the_model_is_exact(thin_loop):
 def test_the_loop_is_deterministic(thin_loop):
     again = loop.solve_through_photograph(THIN, _target(THIN), iterations=8, progress=False)
     np.testing.assert_allclose(again.pattern, thin_loop.pattern, atol=1e-6)
-
-
-def test_the_loop_recovers_what_the_on_axis_reduction_loses(renderer):
-    cfg = load_config("ipod-touch4", ["panel.width_px=240", "panel.height_px=160", "eye.model=schematic",
-                                      "eye.offset_x_mm=-25"])
-    target = _target(cfg)
-    reduced = solve(projection_for(cfg.replace("eye", field="on-axis")), target).pattern
-    result = loop.solve_through_photograph(cfg, target, init=reduced, iterations=10, progress=False)
-    assert result.judged["loop"]["psnr_db"] > result.judged["start"]["psnr_db"] + 1.0
-    assert judged_cells(projection_for(cfg)).sum() > 500
 
 
 def test_any_pattern_is_judged_by_a_hole_sampled_photograph(tmp_path, renderer):

@@ -72,6 +72,31 @@ def test_thin_lens_operator_is_the_pre_eye_model_one(case):
     np.testing.assert_array_max_ulp(P.matrix.data, stored[f"{case}.data"], maxulp=2)
 
 
+#: Zernike operators built by the code before the eye across the field (commit 1d643f3).
+ZERNIKE_REFERENCE = {
+    "ipod-coma-spherical": ("ipod-touch4", ("eye.model=zernike",
+                                            "eye.zernike_um=[0, 0, 0, 0, 0, 0, 0, 0.3, 0, 0, 0, 0, 0.2]"), (24, 20)),
+    "ipod-cylinder-offaxis": ("ipod-touch4", ("eye.model=zernike", "eye.cylinder_d=-0.75", "eye.axis_deg=30",
+                                              "eye.zernike_um=[0, 0, 0, 0, 0, 0, 0, 0, 0.2]", "eye.offset_x_mm=5"),
+                              (20, 16)),
+}
+
+
+@pytest.mark.parametrize("case", ZERNIKE_REFERENCE)
+def test_zernike_operator_is_the_one_before_the_field(case):
+    """A Zernike eye without a field table keeps its operator (sparsity exactly, values to 2 ulps)."""
+    from pathlib import Path
+
+    from vcsim.config import load_config
+    name, overrides, crop = ZERNIKE_REFERENCE[case]
+    P = LightFieldProjection(load_config(name, list(overrides)).cropped(*crop))
+    assert P.field is None                                 # the isoplanatic path
+    stored = np.load(Path(__file__).parent / "data" / "zernike_operators_1d643f3.npz")
+    np.testing.assert_array_equal(P.matrix.indptr, stored[f"{case}.indptr"])
+    np.testing.assert_array_equal(P.matrix.indices, stored[f"{case}.indices"])
+    np.testing.assert_array_max_ulp(P.matrix.data, stored[f"{case}.data"], maxulp=2)
+
+
 # ---- 1. pure defocus is the thin lens with a shifted prescription ------------------------------
 
 @pytest.mark.parametrize("c20", [0.4, -0.4])

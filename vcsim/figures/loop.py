@@ -9,8 +9,8 @@ from each. Everything is judged by independent hole-sampled photographs through 
 seed no loop uses, :data:`JUDGE_RAYS_FIGURE` rays per cell): PSNR against the goal over
 the judged cells, against wall time (the analytic solve's build + solve seconds, then the loop's
 seconds on top, at :data:`CHECKPOINTS` of its iterations). Target ``camera``, no bias.
-``quick``: a 32 x 24-pinhole cut, 6 iterations (checkpoints 3 and 6), 1024 rays per cell for the
-judge.
+``quick``: a 32 x 24-pinhole cut, 4 iterations (one checkpoint, the last), 1024 rays per cell for
+the judge.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ COMA_UM = 0.3            # c(3, 1), horizontal coma over the 6 mm pupil
 ITERATIONS = 20          # about 4 s each on the full iPod (2 cores)
 CHECKPOINTS = (5, 10, 20)
 JUDGE_RAYS_FIGURE = 1024  # rays per cell of the judge (16 passes; noise floor about 40 dB on the iPod)
-QUICK = {"pinholes": (32, 24), "iterations": 6, "checkpoints": (3, 6), "judge_rays": 1024}
+QUICK = {"pinholes": (32, 24), "iterations": 4, "checkpoints": (4,), "judge_rays": 1024}
 SEED = {"claim": "camera-in-the-loop holography (Peng et al. 2020): 16.1 dB (Gerchberg-Saxton) -> 19.0 dB captured; "
                  "goal here: from the reduced eye's start within 1 dB of the field-dependent analytic solve, and "
                  "never below the start"}
