@@ -79,6 +79,11 @@ class FieldLanding(_Landing):
                                                     method="cubic")
         self.check()
 
+    @property
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The lowest and highest field nodes per axis (mm)."""
+        return np.array([n[0] for n in self.nodes]), np.array([n[-1] for n in self.nodes])
+
     def _basis(self, pupil_xy: np.ndarray) -> np.ndarray:
         a = np.asarray(pupil_xy, dtype=float) / self.radius
         return zk.zernike_basis(TERMS, a[..., 0], a[..., 1])
@@ -98,8 +103,7 @@ class FieldLanding(_Landing):
     def coefficients(self, field_xy) -> np.ndarray:
         """(F, 2, TERMS) interpolated coefficients at display points (F, 2)."""
         f = np.asarray(field_xy, dtype=float).reshape(-1, 2)
-        lo = np.array([n[0] for n in self.nodes])
-        hi = np.array([n[-1] for n in self.nodes])
+        lo, hi = self._bounds
         if np.any(f < lo - 1e-6) or np.any(f > hi + 1e-6):
             raise VcsimError(f"{self.eye.name} eye: a display point lies outside the field its landing was traced "
                              f"over ({lo[0]:.4g}..{hi[0]:.4g} x {lo[1]:.4g}..{hi[1]:.4g} mm)")
@@ -121,8 +125,7 @@ class FieldLanding(_Landing):
         """Largest miss (mm) of :meth:`offset` against the exact trace at field points between the
         nodes and pupil points off the fitting grid; refuses (one line) one beyond the tolerance."""
         rng = np.random.default_rng(1)
-        lo = np.array([n[0] for n in self.nodes])
-        hi = np.array([n[-1] for n in self.nodes])
+        lo, hi = self._bounds
         field = lo + (hi - lo) * rng.random((samples, 2))
         r = self.eye.pupil_radius_mm * np.sqrt(rng.random(256))
         t = 2 * np.pi * rng.random(256)
@@ -167,9 +170,7 @@ class TableLanding(_Landing):
     def __init__(self, eye, x_range, y_range):
         self.eye = eye
         self.radius = eye.pupil_radius_mm
-        corners = np.array([[x, y] for x in x_range for y in y_range])
-        eye.field_table.require_inside(np.degrees(np.arctan(corners / eye.distance_mm)), "the display's corner")
-        self._corners = corners
+        self._corners = np.array([[x, y] for x in x_range for y in y_range])   # inside the table: the config checks
 
     def offset(self, pupil_xy, field_xy) -> np.ndarray:
         """``P(A, H) - H`` (F, M, 2) for pupil points (M, 2) and display points (F, 2) (mm)."""

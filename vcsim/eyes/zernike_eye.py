@@ -179,14 +179,14 @@ class ZernikeEye(ThinLensEye):
         x0, y0 = dx + ax * b, dy + ay * b
         gx, gy = self._field_gradient(ax, ay, x0, y0, xp)
         xx, xy = x0 - d * gx, y0 - d * gy
-        for _ in range(NEWTON_STEPS):           # F(X) = X - X_0 + d_o grad W(A; X) = 0, J = I + d_o dgradW/dX
+        for step in range(NEWTON_STEPS + 1):    # F(X) = X - X_0 + d_o grad W(A; X) = 0, J = I + d_o dgradW/dX
             (gx, gy), ((gxx, gxy), (gyx, gyy)) = self._field_gradient(ax, ay, xx, xy, xp, jacobian=True)
-            fx, fy = xx - x0 + d * gx, xy - y0 + d * gy
             det = (1.0 + d * gxx) * (1.0 + d * gyy) - (d * gxy) * (d * gyx)
+            if step == NEWTON_STEPS:            # the Jacobian at the solution: the film weight
+                return xx, xy, 1.0 / det
+            fx, fy = xx - x0 + d * gx, xy - y0 + d * gy
             xx, xy = (xx - ((1.0 + d * gyy) * fx - d * gxy * fy) / det,
                       xy - ((1.0 + d * gxx) * fy - d * gyx * fx) / det)
-        _, ((gxx, gxy), (gyx, gyy)) = self._field_gradient(ax, ay, xx, xy, xp, jacobian=True)
-        return xx, xy, 1.0 / ((1.0 + d * gxx) * (1.0 + d * gyy) - (d * gxy) * (d * gyx))
 
     def wavefront_error_mm(self, pupil_xy) -> np.ndarray:
         """The phase plate's W (mm) at display-frame pupil points (no thin-lens defocus)."""

@@ -103,8 +103,9 @@ def rings(eccentricity: np.ndarray, mask: np.ndarray) -> list[tuple[float, float
     """(from, to, cells) of the judged cells per :data:`RING_DEG` ring, from 0 to the largest eccentricity."""
     top = float(eccentricity[mask].max())
     edges = np.arange(0.0, top + RING_DEG, RING_DEG)
-    return [(float(lo), float(hi), mask & (eccentricity >= lo) & (eccentricity < hi))
-            for lo, hi in zip(edges[:-1], edges[1:]) if (mask & (eccentricity >= lo) & (eccentricity < hi)).any()]
+    rings = [(float(lo), float(hi), mask & (eccentricity >= lo) & (eccentricity < hi))
+             for lo, hi in zip(edges[:-1], edges[1:])]
+    return [ring for ring in rings if ring[2].any()]
 
 
 class Renders:

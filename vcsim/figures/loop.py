@@ -21,12 +21,10 @@ from vcsim.config import load_config
 from vcsim.figures.common import plt, write_figure
 from vcsim.figures.field import thin_lens
 from vcsim.hardware import build_hardware
-from vcsim.images import metrics
 from vcsim.images.targets import make_target
 from vcsim.optics.regime import regime_flags
 from vcsim.projection import judged_cells, projection_for
-from vcsim.render import render_perceived
-from vcsim.render.loop import JUDGE_SEED, solve_through_photograph
+from vcsim.render.loop import JUDGE_SEED, judge_by_photograph, solve_through_photograph
 from vcsim.solvers import solve
 
 NAME = "loop"
@@ -65,13 +63,6 @@ def models(exact) -> dict:
     return {"thin lens": exact}
 
 
-def judged(hardware, pattern, goal, mask, rays: int) -> dict:
-    """PSNR and noise floor of an independent photograph (a seed no loop uses) of ``pattern``."""
-    photo = render_perceived(hardware, pattern, samples=rays, passes=16, seed=JUDGE_SEED, progress=False)
-    return {"psnr_db": metrics.psnr_db(photo.perceived, goal, mask),
-            "noise_floor_db": metrics.noise_floor_psnr_db(photo.variance, mask)}
-
-
 def run_eye(exact, target, iterations: int, checkpoints, rays: int) -> dict:
     """Per model: the analytic solve (timed) and the loop from it, each point judged alike."""
     hardware = build_hardware(exact)
@@ -84,7 +75,8 @@ def run_eye(exact, target, iterations: int, checkpoints, rays: int) -> dict:
         loop = solve_through_photograph(hardware, target, init=analytic.pattern, iterations=iterations,
                                         checkpoints=checkpoints, judge=False, progress=False)
         points = [(0, seconds, analytic.pattern)] + [(k, seconds + t, p) for k, t, p in loop.snapshots]
-        out[name] = [{"iterations": k, "seconds": t, **judged(hardware, p, analytic.goal, mask, rays)}
+        out[name] = [{"iterations": k, "seconds": t, **judge_by_photograph(hardware, p, analytic.goal, mask,
+                                                                           rays=rays)[0]}
                      for k, t, p in points]
     return out
 

@@ -132,6 +132,16 @@ def _trace_holes(mi, scene, hardware: Hardware, rows: np.ndarray, per_hole: int,
                     axis=-1).reshape(h, w, 3)
 
 
+def hole_geometry(hardware: Hardware, conventional: bool = False) -> tuple[float, float]:
+    """The sampled hole's side (mm) and the factor a ray's radiance is divided by, besides the rays
+    per hole: the exposure over the hole's share of its cell, and the wider pupil a schematic eye's
+    real iris is sampled over (its area ratio)."""
+    cfg = hardware.cfg
+    hole_mm = cfg.pinhole_pitch_mm if conventional else cfg.mask.pinhole_size_mm
+    return hole_mm, (exposure(cfg, conventional) * (cfg.pinhole_pitch_mm / hole_mm) ** 2
+                     / hardware.pupil_sampling ** 2)
+
+
 def rays_per_hole(rays_per_cell: int, passes: int) -> int:
     """Rays per hole in each pass: ``rays_per_cell / passes`` rounded up to a square (g x g strata)."""
     return math.ceil(math.sqrt(max(1, math.ceil(rays_per_cell / passes)))) ** 2
@@ -180,9 +190,7 @@ def render_through_holes(source, pattern: np.ndarray, *, rays_per_cell: int = 10
     if mi.variant().startswith("scalar"):
         raise VcsimError("hole sampling traces millions of rays at once and needs a vectorised Mitsuba variant "
                          "(llvm_ad_rgb or cuda_ad_rgb); with scalar_rgb use the film estimator")
-    hole_mm = cfg.pinhole_pitch_mm if conventional else cfg.mask.pinhole_size_mm
-    # the wider pupil a schematic eye's real iris is sampled over weighs its area ratio
-    transmission = exposure(cfg, conventional) * (cfg.pinhole_pitch_mm / hole_mm) ** 2 / hardware.pupil_sampling ** 2
+    hole_mm, transmission = hole_geometry(hardware, conventional)
     rows_per_launch = max(1, MAX_RAYS_PER_LAUNCH // (cfg.lightfield_width * per_pass))
     chunks = np.array_split(np.arange(cfg.lightfield_height),
                             math.ceil(cfg.lightfield_height / rows_per_launch))

@@ -53,8 +53,9 @@ from vcsim.images import metrics
 from vcsim.images.patterns import scaled_target
 from vcsim.projection import judged_cells, projection_for
 from vcsim.render.estimators import check_render, render_perceived
-from vcsim.render.holes import _trace_holes, check_hole_sampling, hole_rays, ray_cells
-from vcsim.render.scene import exposure, loaded_scene, panel_texture
+from vcsim.render.holes import _trace_holes, check_hole_sampling, hole_geometry, hole_rays, ray_cells
+from vcsim.render.photo import check_pattern
+from vcsim.render.scene import loaded_scene, panel_texture
 from vcsim.render.variants import use_variant
 from vcsim.util.progress import progress_bar
 
@@ -90,19 +91,15 @@ def check_loop(cfg, target: np.ndarray, *, iterations: int | None, budget_s: flo
         raise VcsimError(f"--iterations must be >= 1 (got {iterations})")
     if budget_s is not None and not budget_s > 0:
         raise VcsimError(f"--budget must be a number of seconds > 0 (got {budget_s:g})")
-    if np.ndim(target) == 3 or cfg.eye.chromatic or cfg.panel.subpixels == "rgb-stripes":
-        raise VcsimError("--method photograph optimises one grey channel: not a colour target, a chromatic eye or "
-                         "RGB stripes")
+    if np.ndim(target) == 3 or np.ndim(init) == 3 or cfg.eye.chromatic or cfg.panel.subpixels == "rgb-stripes":
+        raise VcsimError("--method photograph optimises one grey channel: not a colour target or pattern, a "
+                         "chromatic eye or RGB stripes")
     if cfg.spacer.index > 1:
         raise VcsimError(f"--method photograph differentiates the panel seen directly through the holes (an air "
                          f"gap): spacer.index = {cfg.spacer.index:g} (its internal reflections) is not modelled")
     check_render(cfg, estimator="holes", samples=JUDGE_RAYS, passes=16)
     if init is not None:
-        want = (cfg.panel.height_px, cfg.panel.width_px)
-        if init.shape != want:
-            raise VcsimError(f"--init is {init.shape[1]}x{init.shape[0]} but the panel is {want[1]}x{want[0]}")
-        if not (np.all(np.isfinite(init)) and init.min() >= 0 and init.max() <= 1):
-            raise VcsimError("--init must hold finite values in [0, 1] (a panel pattern)")
+        check_pattern(cfg, init, 16)
 
 
 class _Photograph:
@@ -115,9 +112,8 @@ class _Photograph:
         self.key = next(k for k in self.params.keys() if k.endswith("emitter.radiance.data"))
         self.per_hole = check_hole_sampling(cfg, rays_per_cell, 1)
         self.rows = np.arange(cfg.lightfield_height)
-        self.hole_mm = cfg.mask.pinhole_size_mm
-        self.norm = self.per_hole * exposure(cfg) * (cfg.pinhole_pitch_mm / self.hole_mm) ** 2 / \
-            hardware.pupil_sampling ** 2
+        self.hole_mm, transmission = hole_geometry(hardware)
+        self.norm = self.per_hole * transmission
 
     def _show(self, pattern: np.ndarray) -> None:
         self.params[self.key] = self.mi.TensorXf(panel_texture(self.hardware.cfg, pattern))
@@ -126,9 +122,8 @@ class _Photograph:
     def perceived(self, pattern: np.ndarray, seed: int) -> np.ndarray:
         """``R_s l``: the perceived cells (the grey mean of R, G, B) of one render."""
         self._show(pattern)
-        cfg = self.hardware.cfg
         total = _trace_holes(self.mi, self.scene, self.hardware, self.rows, self.per_hole, seed, self.hole_mm)
-        return (total / self.norm).mean(axis=-1).reshape(cfg.lightfield_height, cfg.lightfield_width)
+        return (total / self.norm).mean(axis=-1)
 
     def adjoint(self, pattern: np.ndarray, cells: np.ndarray, seed: int) -> np.ndarray:
         """``R_s^T cells``: the pattern gradient of ``<R_s l, cells>`` by Dr.Jit's reverse mode."""
@@ -241,12 +236,12 @@ def solve_through_photograph(source, target: np.ndarray, *, init: np.ndarray | N
                       perceived, snapshots)
 
 
-def judge_by_photograph(hardware, pattern: np.ndarray, goal: np.ndarray, mask: np.ndarray,
-                        seed: int = 0) -> tuple[dict, np.ndarray]:
+def judge_by_photograph(hardware, pattern: np.ndarray, goal: np.ndarray, mask: np.ndarray, seed: int = 0,
+                        rays: int = JUDGE_RAYS) -> tuple[dict, np.ndarray]:
     """PSNR, SSIM and contrast over ``mask`` of an independent hole-sampled photograph of ``pattern``
     (:data:`JUDGE_SEED`, never a loop seed; :data:`JUDGE_RAYS` rays per cell in 16 passes) against
     ``goal``, with its noise floor; and its perceived cells."""
-    photo = render_perceived(hardware, pattern, estimator="holes", samples=JUDGE_RAYS, passes=16,
+    photo = render_perceived(hardware, pattern, estimator="holes", samples=rays, passes=16,
                              seed=JUDGE_SEED + seed, progress=False)
     return {**metrics.report(photo.perceived, goal, mask),
             "noise_floor_db": metrics.noise_floor_psnr_db(photo.variance, mask),
