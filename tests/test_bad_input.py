@@ -20,6 +20,7 @@ import pytest
 from vcsim.cli import main
 from vcsim.config import load_config
 from vcsim.images.io import write_exr
+from vcsim.solvers.backends import backend_problem
 
 SMALL = ["--set", "panel.width_px=100", "--set", "panel.height_px=80"]   # 20 x 16 pinholes
 IPOD = ["ipod-touch4"]
@@ -425,7 +426,24 @@ CASES = {   # name: (command line, a phrase its one-line message must contain: t
                                   "mine.toml was not written by vcsim as a TOML config"),
     "config onto a text file": (["config", *IPOD, "-o", "mine.txt", "--force"], "give it the .toml suffix"),
     "config onto its own input": (["config", "small.toml", "-o", "small.toml", "--force"], "also an input"),
+    # ---- the solve's backends ----
+    "solve on an unknown backend": (["solve", *IPOD, "camera", "--out", "p.exr", "--backend", "numba"],
+                                    "unknown backend 'numba' (known: numpy, llvm, cuda)"),
+    "a backend for another method": (["solve", *IPOD, "camera", "--out", "p.exr", "--method", "wiener",
+                                      "--backend", "llvm"], "a backend applies to the fast light-field solve"),
+    "a backend for the photograph loop": (["solve", *IPOD, "camera", "--out", "p.exr", "--method", "photograph",
+                                           "--backend", "llvm"], "not photograph"),
+    "bench solve unknown pipeline": (["bench", "solve", "--pipelines", "fast_numba"], "unknown pipeline 'fast_numba'"),
+    "bench solve to the seed's PSNR without the seed": (["bench", "solve", "--pipelines", "fast_to_seed_psnr"],
+                                                        "it needs the pipeline seed"),
+    "bench solve size neither a number nor full": (["bench", "solve", "--sizes", "whole"],
+                                                   "expected a whole number >= 1, got 'whole'"),
 }
+if backend_problem("cuda"):                # a machine without a GPU: what to install, in one line
+    CASES["solve on cuda without a GPU"] = (["solve", *IPOD, "camera", "--out", "p.exr", "--backend", "cuda"],
+                                            "backend cuda needs an NVIDIA GPU with its CUDA driver")
+    CASES["bench solve on cuda without a GPU"] = (["bench", "solve", "--pipelines", "fast_cuda"],
+                                                  "backend cuda needs an NVIDIA GPU")
 
 
 def _scratch(root: Path) -> None:

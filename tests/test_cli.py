@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from vcsim.bench.solve import default_pipelines
 from vcsim.cli import main
 from vcsim.config import load_config
 from vcsim.images.io import read_image, write_exr
@@ -128,10 +129,22 @@ def test_bench_solve_prints_side_by_side_rows(capsys):
     code, out, _ = run(capsys, "bench", "solve", "--sizes", "24", "--repeats", "1", "--json")
     rows = json.loads(out)
     assert code == 0
-    assert [r["pipeline"] for r in rows] == ["seed", "analytic_lbfgsb", "fast", "fast_to_seed_psnr"]
+    assert [r["pipeline"] for r in rows] == default_pipelines()
+    assert default_pipelines()[:4] == ["seed", "analytic_lbfgsb", "fast", "fast_to_seed_psnr"]
     psnr = {r["pipeline"]: r["psnr_db"] for r in rows}
     assert psnr["fast_to_seed_psnr"] >= psnr["seed"] - 0.01     # stopped at (not below) the seed's PSNR
     assert psnr["fast"] >= psnr["fast_to_seed_psnr"]            # run to convergence, it goes further
+    for backend in ("fast_llvm", "fast_cuda"):                  # the Dr.Jit backends solve the same problem
+        if backend in psnr:
+            assert psnr[backend] == pytest.approx(psnr["fast"], abs=1e-4)
+
+
+def test_bench_solve_times_chosen_pipelines_on_the_whole_panel(capsys):
+    code, out, _ = run(capsys, "bench", "solve", "--set", "panel.width_px=160", "--set", "panel.height_px=120",
+                       "--sizes", "full", "--pipelines", "fast", "--repeats", "1")
+    lines = out.splitlines()
+    assert code == 0 and lines[2].split()[:2] == ["32x24", "fast"] and lines[2].split()[5] == "-"
+    assert lines[-1].startswith("peak memory of this run: ") and lines[-1].endswith(" GB")
 
 
 def test_bench_operator_prints_medians_and_ratios(capsys):

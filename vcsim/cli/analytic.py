@@ -117,11 +117,16 @@ def cmd_solve(args) -> None:
     from vcsim.images.io import write_exr
     from vcsim.solvers.methods import format_outcome, solve_method
     if args.method == "photograph":
+        if args.backend not in (None, "numpy"):
+            raise VcsimError("a backend applies to the fast light-field solve, not photograph")
         from vcsim.cli.photographs import solve_through_the_photograph
         return solve_through_the_photograph(args)
     for option in ("init", "budget"):
         if getattr(args, option) is not None:
             raise VcsimError(f"--{option} applies to --method photograph, not {args.method}")
+    if args.method == "fast":
+        from vcsim.solvers.backends import pick_backend
+        args.backend = pick_backend(args.backend)      # one line, before anything is read or written
     stem = Path(args.out).with_suffix("")
     layer_paths = [f"{stem}.layer{i + 1}.exr" for i in range(args.layers)] if args.method == "multilayer" else []
     with outputs_of(args) as out:
@@ -132,7 +137,8 @@ def cmd_solve(args) -> None:
         target = read_target(args.target, cfg, args.resize)
         outcome = solve_method(cfg, target, args.method, bias=args.bias, layers=args.layers, virtual=args.virtual,
                                partition=args.partition, threshold=args.threshold, snr=args.snr,
-                               iterations=args.iterations, negative_light=args.negative_light, progress=True)
+                               iterations=args.iterations, negative_light=args.negative_light, progress=True,
+                               backend=args.backend)
         for path, layer in zip(layer_files, outcome.layers):
             write_exr(path, layer)
         write_exr(pattern_path, outcome.pattern)
@@ -183,6 +189,9 @@ def parse_solve(sub) -> None:
     p.add_argument("--init", help="photograph: the panel pattern (EXR/PNG) the loop starts from (default the fast "
                                   "light-field solve)")
     p.add_argument("--budget", type=number, default=None, help="photograph: stop the loop after this many seconds")
+    p.add_argument("--backend", default=None, help="fast: where the iterations run, numpy, llvm (Dr.Jit on the CPU) "
+                                                    "or cuda (Dr.Jit on an NVIDIA GPU); default cuda where a GPU "
+                                                    "is present, else numpy (docs/solvers.md)")
     p.add_argument("--layers", type=count, default=2, help="multilayer: number of layers (default 2)")
     p.add_argument("--virtual", action="store_true",
                    help="multilayer: virtual layers synthesised by the light-field display (thesis 6.1.3)")

@@ -32,6 +32,11 @@ def count(text: str) -> int:
     return value
 
 
+def size_or_full(text: str) -> int | str:
+    """A size of whole pinholes (>= 1) or ``full``: the config's own panel."""
+    return "full" if text == "full" else count(text)
+
+
 SEED_MAX = 2**32 - 1
 
 

@@ -15,6 +15,7 @@ from vcsim.cli.arguments import (
     count,
     outputs_of,
     seed,
+    size_or_full,
 )
 from vcsim.config import PRESETS
 from vcsim.util.outputs import json_text
@@ -51,10 +52,11 @@ def parse_figure(sub) -> None:
 
 
 def cmd_bench_solve(args) -> None:
-    from vcsim.bench.solve import bench_solve, format_table
+    from vcsim.bench.solve import bench_solve, format_table, peak_memory_gb
     rows = bench_solve(args.config, args.set, sizes=args.sizes, target=args.target,
-                             repeats=args.repeats, progress=not args.json)
-    print(json_text(rows) if args.json else format_table(rows))
+                       repeats=args.repeats, progress=not args.json, pipelines=args.pipelines)
+    peak = f"peak memory of this run: {peak_memory_gb():.2f} GB"
+    print(json_text(rows) if args.json else f"{format_table(rows)}\n{peak}")
 
 
 def cmd_bench_operator(args) -> None:
@@ -96,7 +98,11 @@ def parse_bench(sub) -> None:
     bench = p.add_subparsers(dest="what", required=True)
     b = bench.add_parser("solve", help="seed ray-sampled P + L-BFGS-B vs analytic P + L-BFGS-B vs fast")
     add_config(b, optional=True)
-    b.add_argument("--sizes", type=count, nargs="+", default=[64, 128, 256], help="pinholes per side")
+    b.add_argument("--sizes", type=size_or_full, nargs="+", default=[64, 128, 256],
+                   help="pinholes per side of square crops, or full: the config's own panel")
+    b.add_argument("--pipelines", nargs="+", default=None,
+                   help="which to time (default all: seed analytic_lbfgsb fast fast_to_seed_psnr, and fast_llvm / "
+                        "fast_cuda where that Dr.Jit backend is available)")
     b.add_argument("--target", default="camera", help="built-in target (default camera)")
     b.add_argument("--repeats", type=count, default=3, help="timed repeats of the fast pipelines (median)")
     add_json(b, "rows")

@@ -110,8 +110,11 @@ def assemble(cfg: DisplayConfig, quad: Quadrature, tx: AxisTable, ty: AxisTable,
     h, w = cfg.lightfield_height, cfg.lightfield_width
     entries = float(h * w) * group_size(tx, w) * group_size(ty, h)
     inner_size = float(ty.length[0, 0].size) * tx.valid.size      # W^T fx^T, dense (+ fy, sparse)
-    pairs = 4.0 * tx.valid.size * ty.valid.size * (1 if extra_x is None else 2)  # + a block's part
-    memory.require(pairs + 40.0 * entries + 4.0 * inner_size + 12.0 * ty.length.size,
+    if extra_x is None:              # the pair weights in cell order, then a cell's entries by a reshape
+        need = 16.0 * entries
+    else:                            # the pair weights in table order, then each cell's entries gathered
+        need = 8.0 * tx.valid.size * ty.valid.size + 40.0 * entries
+    memory.require(need + 4.0 * inner_size + 12.0 * ty.length.size,
                    f"the projection matrix ({entries:.3g} non-zeros for {h}x{w} cells)")
     fx = tx.length.reshape(tx.valid.size, -1).astype(dtype)
     fy = ty.length.reshape(ty.valid.size, -1).astype(dtype)
@@ -122,30 +125,45 @@ def assemble(cfg: DisplayConfig, quad: Quadrature, tx: AxisTable, ty: AxisTable,
     # Dask worker: OPENBLAS_NUM_THREADS=1) and with several (tests/test_sweep.py). fy is sparse
     # (a pair is seen from few pupil cells), so this is as fast as the GEMM.
     if extra_x is None:
+        gx, gy = group_by_cell(tx, w), group_by_cell(ty, h)
+        fx, fy = _in_cell_order(fx, gx), _in_cell_order(fy, gy)
         inner = sp.csr_matrix(weight.T.astype(dtype)) @ np.ascontiguousarray(fx.T)
-        pair_weight = sp.csr_matrix(fy) @ inner
-    else:                                # each pupil cell's weight between its two virtual cells
-        weight_t = block_weight(weight, block, quad.pupil_cells, extra_x.shape[0], hole_weight.shape[0])
-        inner = weight_t.astype(dtype) @ np.ascontiguousarray(fx.T)
-        pair_weight, x_position = blocked_product(fy, inner, extra_x.shape[0], dtype)
-    return pairs_to_csr(cfg, tx, ty, pair_weight, None if extra_x is None else x_position)
+        pair_weight = (sp.csr_matrix(fy) @ inner).reshape(h, gy.shape[1], w, gx.shape[1])
+        return cells_to_csr(cfg, tx, ty, gx, gy, pair_weight.transpose(0, 2, 1, 3))
+    weight_t = block_weight(weight, block, quad.pupil_cells, extra_x.shape[0], hole_weight.shape[0])
+    inner = weight_t.astype(dtype) @ np.ascontiguousarray(fx.T)   # each pupil cell's weight between its
+    pair_weight, x_position = blocked_product(fy, inner, extra_x.shape[0], dtype)  # two virtual cells
+    return pairs_to_csr(cfg, tx, ty, pair_weight, x_position)
+
+
+def _in_cell_order(rows: np.ndarray, grouped: np.ndarray) -> np.ndarray:
+    """A table's (pairs, ...) rows in the order of :func:`group_by_cell` (cells x G), a zero row for -1."""
+    return np.concatenate([rows, np.zeros((1,) + rows.shape[1:], rows.dtype)])[grouped.ravel()]
 
 
 def pairs_to_csr(cfg: DisplayConfig, tx: AxisTable, ty: AxisTable, pair_weight: np.ndarray,
                  x_position: np.ndarray | None = None) -> sp.csr_matrix:
     """The explicit CSR matrix from the weights of every pinhole's (y pair, x pair) -- the rows and
-    columns of ``pair_weight``, the x pairs at ``x_position`` when reordered: one row per cell,
-    entries grouped by the cell's x and y pairs."""
+    columns of ``pair_weight``, the x pairs at ``x_position`` when reordered: each cell's entries
+    gathered (:func:`cells_to_csr`)."""
     h, w = cfg.lightfield_height, cfg.lightfield_width
     gx, gy = group_by_cell(tx, w), group_by_cell(ty, h)        # -1 pads -> zero weight
     padded = np.pad(pair_weight, ((0, 1), (0, 1)))
     nx = np.int32(padded.shape[1])
     px = gx if x_position is None else np.where(gx >= 0, x_position[gx], -1).astype(np.int32)
-    data = np.take(padded, gy[:, None, :, None] * nx + px[None, :, None, :])  # (h, w, Gy, Gx)
+    return cells_to_csr(cfg, tx, ty, gx, gy, np.take(padded, gy[:, None, :, None] * nx + px[None, :, None, :]))
+
+
+def cells_to_csr(cfg: DisplayConfig, tx: AxisTable, ty: AxisTable, gx: np.ndarray, gy: np.ndarray,
+                 data: np.ndarray) -> sp.csr_matrix:
+    """The explicit CSR matrix from each cell's (h, w, Gy, Gx) weights of its grouped y and x pairs
+    (:func:`group_by_cell`): one row per cell, entries by y pair then x pair, zeros dropped."""
+    h, w = cfg.lightfield_height, cfg.lightfield_width
     col_x = np.append(tx.pixel.ravel(), 0).astype(np.int32)[gx]
     col_y = np.append(ty.pixel.ravel(), 0).astype(np.int32)[gy] * np.int32(cfg.panel.width_px)
     cols = col_y[:, None, :, None] + col_x[None, :, None, :]
-    indptr = np.arange(h * w + 1, dtype=np.int32) * np.int32(gx.shape[1] * gy.shape[1])
+    width = gx.shape[1] * gy.shape[1]
+    indptr = np.arange(h * w + 1, dtype=np.int32 if h * w * width < 2**31 else np.int64) * width
     n_px = cfg.panel.width_px * cfg.panel.height_px
     matrix = sp.csr_matrix((data.ravel(), cols.ravel(), indptr), shape=(h * w, n_px))
     matrix.eliminate_zeros()

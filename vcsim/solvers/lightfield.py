@@ -39,6 +39,7 @@ import scipy.optimize
 
 from vcsim.errors import VcsimError
 from vcsim.images.patterns import uncorrected_pattern
+from vcsim.solvers.backends import arrays_for
 from vcsim.util.progress import progress_bar
 
 
@@ -90,18 +91,13 @@ def _stalled(history: list[float], window: int, tol_db: float) -> bool:
     return len(history) > window and 10 * math.log10(history[-window - 1] / history[-1]) < tol_db
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> float:
-    """sum(a * b), summed by NumPy in float64 (pairwise, in a fixed order): the same bits whatever the
-    BLAS, its thread count or its CPU kernels (``np.vdot`` calls BLAS, whose kernels differ)."""
-    return float(np.sum(a * b, dtype=np.float64))
-
-
 def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int = 2000,
-               stop_objective: float | None = None, progress: bool = False) -> SolveResult:
+               stop_objective: float | None = None, progress: bool = False, backend: str = "numpy") -> SolveResult:
     """Preconditioned accelerated projected gradient with restart (see module docstring).
 
     ``stop_objective``: also stop as soon as the mean squared residual falls to this value
-    (used to time the solver to a given quality).
+    (used to time the solver to a given quality). ``backend``: where the iterations run
+    (:mod:`vcsim.solvers.backends`: ``numpy``, ``llvm``, ``cuda``; None: the fastest available).
     """
     start = time.perf_counter()
     _check_goal(P, goal)
@@ -112,22 +108,24 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
     row_max = float(P.apply(np.ones(P.pattern_shape, dtype=dtype)).max())  # max P 1 >= lambda_max
     step = np.where(weight > 0, 1.0 / (2.0 * row_max * np.maximum(weight, 1e-30)), 0.0).astype(dtype)
     if x.ndim == 3:
-        step = step[..., None]
-    y, t = x.copy(), 1.0
+        step = np.broadcast_to(step[..., None], x.shape)
+    arrays = arrays_for(P, backend, 1 if x.ndim == 2 else x.shape[2])
+    x, step, target = arrays.put(x), arrays.put(step), arrays.put(target)
+    y, t = x, 1.0
     history = []
     bar = progress_bar(total=max_iter, desc="solve (fast)", enabled=progress)
     for _ in range(max_iter):
         # ---- preconditioned gradient step at the extrapolated point, clipped to the box ----
-        residual = P.apply(y) - target
-        history.append(float(np.mean(residual.astype(np.float64) ** 2)))
-        x_new = np.clip(y - step * (2 * P.adjoint(residual)), 0.0, 1.0)
+        residual = arrays.apply(y) - target
+        history.append(arrays.mean_square(residual))
+        x_new = arrays.clip01(y - step * (2 * arrays.adjoint(residual)))
         # ---- restart when momentum points uphill, else Nesterov extrapolation ----
         moved = x_new - x
-        if _dot(y - x_new, moved) > 0:
+        if arrays.dot(y - x_new, moved) > 0:
             t, y = 1.0, x_new
         else:
             t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
-            y = x_new + ((t - 1.0) / t_new) * moved
+            y = arrays.settled(x_new + ((t - 1.0) / t_new) * moved)
             t = t_new
         x = x_new
         bar.update(1)
@@ -135,7 +133,7 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
                                                  and history[-1] <= stop_objective):
             break
     bar.close()
-    return _finish(P, goal, x, len(history), start, "fast")   # one history entry per iteration
+    return _finish(P, goal, arrays.get(x), len(history), start, "fast")   # one history entry per iteration
 
 
 def solve_lbfgsb(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int = 15000,

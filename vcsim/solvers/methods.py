@@ -23,6 +23,7 @@ from vcsim.images.patterns import colour_target, scaled_target, uncorrected_patt
 from vcsim.optics import geometry_report
 from vcsim.optics.regime import regime_flags
 from vcsim.projection import ChannelProjection, LightFieldProjection, judged_cells, projection_for
+from vcsim.solvers.backends import pick_backend
 from vcsim.solvers.channels import solve_channels
 from vcsim.solvers.lightfield import METHODS, SolveResult
 
@@ -149,7 +150,7 @@ class MethodOutcome:
 def solve_method(source, target: np.ndarray, method: str = "fast", *, bias: float = 0.0,
                  layers: int = 2, virtual: bool = False, partition: str = "winner-take-all",
                  threshold: float = 0.05, snr: float = 100.0, iterations: int | None = None,
-                 negative_light: bool = False, progress: bool = False) -> MethodOutcome:
+                 negative_light: bool = False, progress: bool = False, backend: str | None = "numpy") -> MethodOutcome:
     """Solve ``target`` (light-field resolution, linear, [0, 1]) for ``cfg`` by ``method``.
 
     Parameters
@@ -166,6 +167,7 @@ def solve_method(source, target: np.ndarray, method: str = "fast", *, bias: floa
     snr : Wiener signal-to-noise ratio (Eq. 4.4).
     iterations : Richardson-Lucy / gradient-prior iterations (default :data:`DEFAULT_ITERATIONS`).
     negative_light : single-layer / multilayer: skip the min-max normalisation (Eq. 4.5).
+    backend : where ``fast`` iterates (:mod:`vcsim.solvers.backends`; None: the fastest available).
 
     Returns
     -------
@@ -181,6 +183,9 @@ def solve_method(source, target: np.ndarray, method: str = "fast", *, bias: floa
         raise VcsimError(f"a bias applies to light-field prefiltering ({', '.join(METHODS)}), not {method}")
     if layers < 1:
         raise VcsimError(f"a multilayer display needs at least 1 layer (got {layers})")
+    if backend not in (None, "numpy") and method != "fast":
+        raise VcsimError(f"a backend applies to the fast light-field solve, not {method}")
+    backend = pick_backend(backend) if method == "fast" else "numpy"
     if iterations is not None and iterations < 1:
         raise VcsimError(f"iterations must be >= 1 (got {iterations})")
     if cfg.eye.chromatic and method not in METHODS:
@@ -195,7 +200,8 @@ def solve_method(source, target: np.ndarray, method: str = "fast", *, bias: floa
         from vcsim.solvers.predistortion import solve_predistortion
         result = solve_predistortion(P, target)
     else:
-        result = solve(P, target, bias=bias, method=method, progress=progress)
+        result = solve(P, target, bias=bias, method=method, progress=progress,
+                       **({"backend": backend} if method == "fast" else {}))
     report, _ = evaluate(P, result, target)
     if cfg.optics.diffraction == "wave" and method in METHODS:
         report["diffraction"] = diffraction_comparison(hardware, target, bias=bias, method=method,

@@ -1,0 +1,69 @@
+"""The fast solve on Dr.Jit arrays (``--backend llvm``, ``cuda`` where a GPU is present: the same
+kernels): P and P^T bit-identical with the NumPy/SciPy products on the CPU (on a GPU, whose
+compiler may fuse a multiply and an add, within 1e-6), the solve's pattern within 1e-5 of the
+NumPy path (measured on the CPU: equal), deterministic, and refused where it does not apply."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vcsim.config import load_config
+from vcsim.errors import VcsimError
+from vcsim.images.patterns import scaled_target
+from vcsim.images.targets import make_target
+from vcsim.projection import LightFieldProjection, StackedProjection, offset_configs
+from vcsim.solvers.backends import arrays_for, backend_problem, pick_backend
+from vcsim.solvers.lightfield import solve_fast
+
+SMALL = 24      # pinholes per side
+DRJIT = [pytest.param(name, marks=pytest.mark.skipif(backend_problem(name) is not None, reason=f"no {name} backend"))
+         for name in ("llvm", "cuda")]
+
+
+@pytest.fixture(params=DRJIT)
+def backend(request):
+    return request.param
+
+
+@pytest.fixture(scope="module", params=["thin-lens", "zernike coma"])
+def projection(request):
+    overrides = [] if request.param == "thin-lens" else ["eye.model=zernike", "eye.zernike_um=[0,0,0,0,1.0,0,0,0.6]"]
+    return LightFieldProjection(load_config("ipod-touch4", overrides).cropped(SMALL, SMALL - 4))
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_products_are_scipys_to_the_bit(projection, channels, backend):
+    rng = np.random.default_rng(3)
+    shape = () if channels == 1 else (channels,)
+    pattern = rng.random(projection.pattern_shape + shape).astype(np.float32)
+    perceived = rng.random(projection.perceived_shape + shape).astype(np.float32)
+    arrays = arrays_for(projection, backend, channels)
+    tolerance = 0.0 if backend == "llvm" else 1e-6
+    for ours, scipys in ((arrays.apply(arrays.put(pattern)), projection.apply(pattern)),
+                         (arrays.adjoint(arrays.put(perceived)), projection.adjoint(perceived))):
+        np.testing.assert_allclose(arrays.get(ours), scipys, rtol=tolerance, atol=0)
+
+
+@pytest.mark.parametrize("colour", [False, True])
+def test_solve_matches_the_numpy_path_and_repeats_itself(projection, colour, backend):
+    h, w = projection.perceived_shape
+    goal = scaled_target(make_target("astronaut" if colour else "camera", w, h), 0.0)
+    reference = solve_fast(projection, goal, backend="numpy")
+    first = solve_fast(projection, goal, backend=backend)
+    again = solve_fast(projection, goal, backend=backend)
+    assert first.iterations == reference.iterations > 10
+    assert np.abs(first.pattern - reference.pattern).max() <= 1e-5
+    assert abs(first.objective - reference.objective) <= 1e-5 * reference.objective
+    assert np.array_equal(first.pattern, again.pattern)
+
+
+def test_the_default_backend_is_cuda_with_a_gpu_else_numpy():
+    assert pick_backend(None) == ("cuda" if backend_problem("cuda") is None else "numpy")
+
+
+def test_stacked_viewers_are_refused_on_drjit(backend):
+    cfg = load_config("ipod-touch4").cropped(SMALL)
+    stacked = StackedProjection([LightFieldProjection(c) for c in offset_configs(cfg, [-5.0, 5.0])])
+    with pytest.raises(VcsimError, match="several viewers' stacked operators use --backend numpy"):
+        arrays_for(stacked, backend, 1)

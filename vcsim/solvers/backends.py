@@ -1,0 +1,219 @@
+"""Where the fast solve's iterations run (``vcsim solve --backend``): NumPy/SciPy on the CPU
+(``numpy``), or Dr.Jit arrays on the CPU (``llvm``) or an NVIDIA GPU (``cuda``).
+
+The Dr.Jit backends hold the operator's explicit matrix P and its transpose in sliced ELLPACK
+form (SELL-C, Kreutzer et al. 2014: rows in slices of 32, each slice padded to its longest row
+and stored column-major, so the 32 lanes of a slice read consecutive values) and apply both as
+one kernel each, one lane per row and channel, summing each row's entries in the CSR matrix's
+order in float32 -- the order and precision of SciPy's product, so P l and P^T y are the NumPy
+path's to the last bit on the CPU (``tests/test_backends.py``). The iterations
+(:func:`vcsim.solvers.lightfield.solve_fast`) are written once against :class:`NumpyArrays`
+or :class:`DrJitArrays`; only the objective's and the restart test's float64 sums differ in their
+order (a rounding of 1e-16 relative). Measured in ``vcsim bench solve``: on this project's 2-core
+AMD CPU the LLVM kernels are slower than SciPy (AVX2 gathers are microcoded there), so the
+default is ``cuda`` where a GPU is present and ``numpy`` otherwise.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+
+from vcsim.errors import VcsimError
+from vcsim.util import memory
+
+BACKENDS = ("numpy", "llvm", "cuda")
+SLICE = 32                      # rows per SELL slice: a CUDA warp, four AVX2 packets
+WINDOW = 1024                   # rows sorted by length within windows of this many
+
+
+def backend_problem(name: str) -> str | None:
+    """Why ``name`` cannot run here (one line naming what to install), or None when it can."""
+    if name not in BACKENDS:
+        return f"unknown backend {name!r} (known: {', '.join(BACKENDS)})"
+    if name == "numpy":
+        return None
+    try:
+        import drjit as dr
+    except ImportError:
+        return f"backend {name} needs Dr.Jit: pip install drjit (or mitsuba, which brings it)"
+    if name == "llvm" and not dr.has_backend(dr.JitBackend.LLVM):
+        return ("backend llvm needs the LLVM library, and Dr.Jit found none: install it (Debian: apt-get install "
+                "libllvm19) or set DRJIT_LIBLLVM_PATH, or use --backend numpy")
+    if name == "cuda" and not dr.has_backend(dr.JitBackend.CUDA):
+        return ("backend cuda needs an NVIDIA GPU with its CUDA driver, and Dr.Jit found none: "
+                "use --backend numpy or llvm")
+    return None
+
+
+def pick_backend(name: str | None = None) -> str:
+    """``name`` checked (one line if it cannot run here), or the fastest available: cuda, else numpy."""
+    if name is None:
+        return "cuda" if backend_problem("cuda") is None else "numpy"
+    problem = backend_problem(name)
+    if problem:
+        raise VcsimError(problem)
+    return name
+
+
+_RESIDENT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()   # operator -> {backend: (P, P^T)}
+
+
+def arrays_for(P, backend: str | None, channels: int):
+    """The array operations of the fast solve for operator ``P`` on ``backend`` (None: the fastest).
+
+    On a Dr.Jit backend P and P^T are converted once per operator and kept while it lives, so
+    repeated solves on one display (a video, a sweep of targets) start at once.
+    """
+    backend = pick_backend(backend)
+    if backend == "numpy":
+        return NumpyArrays(P)
+    held = _RESIDENT.setdefault(P, {})
+    if backend not in held:
+        held[backend] = DrJitArrays.matrices(P, backend)
+    return DrJitArrays(P, backend, channels, held[backend])
+
+
+def _module(backend: str):
+    """Dr.Jit's array types of ``backend`` (``drjit.llvm`` or ``drjit.cuda``)."""
+    import drjit.cuda
+    import drjit.llvm
+    return drjit.llvm if backend == "llvm" else drjit.cuda
+
+
+class NumpyArrays:
+    """The fast solve on NumPy arrays and the operator's own (SciPy, threaded) products."""
+
+    def __init__(self, P):
+        self.apply, self.adjoint = P.apply, P.adjoint
+
+    @staticmethod
+    def put(array: np.ndarray) -> np.ndarray:
+        return array
+
+    get = settled = put
+
+    @staticmethod
+    def clip01(array: np.ndarray) -> np.ndarray:
+        return np.clip(array, 0.0, 1.0)
+
+    @staticmethod
+    def mean_square(array: np.ndarray) -> float:
+        return float(np.mean(array.astype(np.float64) ** 2))
+
+    @staticmethod
+    def dot(a: np.ndarray, b: np.ndarray) -> float:
+        """sum(a * b), summed by NumPy in float64 (pairwise, in a fixed order): the same bits whatever the
+        BLAS, its thread count or its CPU kernels (``np.vdot`` calls BLAS, whose kernels differ)."""
+        return float(np.sum(a * b, dtype=np.float64))
+
+
+class SlicedMatrix:
+    """A CSR matrix in SELL-C-sigma form on a Dr.Jit backend; :meth:`times` is its product, one kernel.
+
+    The rows are sorted by length within windows of :data:`WINDOW` rows (so a slice's rows are
+    alike and little is padded, while the lanes stay near each other on the panel), then cut into
+    slices of :data:`SLICE`: entry ``q`` of the slice's lane ``l`` lies at ``start[s] + q C + l``,
+    padded with zeros on column 0, ``width[s]`` the slice's longest row; ``order`` maps a lane to
+    its row and ``place`` a row to its lane.
+    """
+
+    def __init__(self, matrix, module):
+        self.m = module
+        self.n_rows, self.n_cols = n_rows, _ = matrix.shape
+        indptr = matrix.indptr.astype(np.int64)
+        lengths = np.diff(indptr)
+        order = np.lexsort((-lengths, np.arange(n_rows) // WINDOW))            # lane -> row
+        n_slices = -(-n_rows // SLICE)
+        width = np.zeros(n_slices * SLICE, dtype=np.int64)
+        width[:n_rows] = lengths[order]
+        width = width.reshape(n_slices, SLICE).max(axis=1)
+        start = np.concatenate([[0], np.cumsum(width * SLICE)])
+        memory.require(8.0 * start[-1], f"the {n_rows}x{self.n_cols} matrix in sliced ELLPACK form "
+                                        f"({start[-1]:.3g} stored entries)")
+        lane = np.empty(n_rows, dtype=np.int64)
+        lane[order] = np.arange(n_rows)                                          # row -> lane
+        lane_of_entry = np.repeat(lane, lengths)
+        place = (start[lane_of_entry // SLICE] + lane_of_entry % SLICE
+                 + (np.arange(matrix.nnz) - np.repeat(indptr[:-1], lengths)) * SLICE)
+        values = np.zeros(start[-1], dtype=np.float32)
+        columns = np.zeros(start[-1], dtype=np.uint32)
+        values[place], columns[place] = matrix.data, matrix.indices
+        self.values, self.columns = module.Float(values), module.UInt32(columns)
+        self.width, self.start = module.UInt32(width.astype(np.uint32)), module.UInt32(start[:-1].astype(np.uint32))
+        self.order, self.lane = module.UInt32(order.astype(np.uint32)), module.UInt32(lane.astype(np.uint32))
+        self.stored = int(start[-1])
+
+    def times(self, x, channels: int):
+        """``M x`` for ``x`` flat (columns x channels, channel fastest): one lane per row and channel."""
+        import drjit as dr
+        m = self.m
+        index = dr.arange(m.UInt32, self.n_rows * channels)
+        lane, channel = index // channels, index % channels
+        block = lane // SLICE
+        base = dr.gather(m.UInt32, self.start, block) + lane % SLICE
+        width = dr.gather(m.UInt32, self.width, block)
+
+        def body(q, total):
+            at = base + q * SLICE
+            seen = dr.gather(m.Float, x, dr.gather(m.UInt32, self.columns, at) * channels + channel)
+            return q + 1, total + dr.gather(m.Float, self.values, at) * seen
+
+        _, total = dr.while_loop((m.UInt32(0), dr.zeros(m.Float, self.n_rows * channels)),
+                                 lambda q, total: q < width, body)
+        dr.eval(total)
+        row = dr.arange(m.UInt32, self.n_rows * channels)
+        return dr.gather(m.Float, total, dr.gather(m.UInt32, self.lane, row // channels) * channels + row % channels)
+
+
+class DrJitArrays:
+    """The fast solve on Dr.Jit arrays (``llvm`` or ``cuda``): P and P^T as :class:`SlicedMatrix`.
+
+    Arrays are flat float32 (pixels row-major, channels fastest); :meth:`settled` evaluates an
+    iterate so that each iteration's kernels start from stored values.
+    """
+
+    def __init__(self, P, backend: str, channels: int, matrices: tuple[SlicedMatrix, SlicedMatrix]):
+        import drjit as dr
+        self.dr, self.channels = dr, channels
+        self.m = _module(backend)
+        self.pattern_shape, self.perceived_shape = P.pattern_shape, P.perceived_shape
+        self.forward, self.backward = matrices
+
+    @staticmethod
+    def matrices(P, backend: str) -> tuple[SlicedMatrix, SlicedMatrix]:
+        """P and P^T of a single display's projection as :class:`SlicedMatrix` on ``backend``."""
+        if not hasattr(P, "matrix"):
+            raise VcsimError(f"--backend {backend} solves one display's projection; several viewers' stacked "
+                             "operators use --backend numpy")
+        matrix = P.matrix
+        return SlicedMatrix(matrix, _module(backend)), SlicedMatrix(matrix.T.tocsr(), _module(backend))
+
+    def put(self, array: np.ndarray):
+        return self.m.Float(np.ascontiguousarray(array, dtype=np.float32).ravel())
+
+    def get(self, array) -> np.ndarray:
+        shape = self.pattern_shape if self.dr.width(array) == self.forward.n_cols * self.channels else \
+            self.perceived_shape
+        return array.numpy().reshape(shape + ((self.channels,) if self.channels > 1 else ()))
+
+    def settled(self, array):
+        self.dr.eval(array)
+        return array
+
+    def apply(self, pattern):
+        return self.forward.times(pattern, self.channels)
+
+    def adjoint(self, perceived):
+        return self.backward.times(perceived, self.channels)
+
+    def clip01(self, array):
+        return self.settled(self.dr.clip(array, 0.0, 1.0))
+
+    def mean_square(self, array) -> float:
+        wide = self.m.Float64(array)
+        return float(self.dr.mean(wide * wide)[0])
+
+    def dot(self, a, b) -> float:
+        return float(self.dr.sum(self.m.Float64(a * b))[0])
