@@ -67,3 +67,17 @@ def test_stacked_viewers_are_refused_on_drjit(backend):
     stacked = StackedProjection([LightFieldProjection(c) for c in offset_configs(cfg, [-5.0, 5.0])])
     with pytest.raises(VcsimError, match="several viewers' stacked operators use --backend numpy"):
         arrays_for(stacked, backend, 1)
+
+
+def test_a_backend_that_cannot_run_names_what_to_install(monkeypatch):
+    import sys
+
+    import drjit
+    monkeypatch.setattr(drjit, "has_backend", lambda _: False)
+    assert "apt-get install libllvm19" in backend_problem("llvm")
+    assert "NVIDIA GPU" in backend_problem("cuda") and backend_problem("numpy") is None
+    with pytest.raises(VcsimError, match="backend llvm needs the LLVM library"):
+        pick_backend("llvm")
+    monkeypatch.setitem(sys.modules, "drjit", None)              # Dr.Jit not installed at all
+    assert backend_problem("llvm") == "backend llvm needs Dr.Jit: pip install drjit (or mitsuba, which brings it)"
+    assert pick_backend(None) == "numpy"

@@ -76,3 +76,19 @@ def test_any_pattern_is_judged_by_a_hole_sampled_photograph(tmp_path, renderer):
     assert metrics.cell_z_test(perceived, P.apply(pattern), variance, mask, dof=7, exact_tolerance=1e-7).passed
     wrong = projection_for(cfg.replace("eye", focus_mm=350.0)).apply(pattern)
     assert not metrics.cell_z_test(perceived, wrong, variance, mask, dof=7, exact_tolerance=1e-7).passed
+
+
+def test_the_curvature_floor_ramps_from_where_the_start_lies_to_damped_steps():
+    small, large = loop.PRECONDITIONER_EPS
+    assert loop.first_floor(0.0) == large == loop.first_floor(-0.3)     # at the model's optimum: damped
+    assert loop.first_floor(loop.FULL_RAMP_GAP_DB) == pytest.approx(small) == loop.first_floor(7.0)
+    assert small < loop.first_floor(0.5 * loop.FULL_RAMP_GAP_DB) < large
+    ramp = [loop.floor_at(k, 20, small) for k in range(20)]
+    assert ramp[0] == small and ramp[-1] == pytest.approx(large) and all(a < b for a, b in zip(ramp, ramp[1:]))
+    assert loop.floor_at(99, 20, small) == pytest.approx(large)
+
+
+def test_a_budget_stops_the_loop_and_counts_its_model_solve(renderer):
+    result = loop.solve_through_photograph(THIN, _target(THIN), budget_s=1.5, judge=False, progress=False)
+    assert result.iterations >= 1 and 1.5 <= result.seconds < 1.5 + 10      # the iteration that crossed it ends
+    assert result.gap_db == pytest.approx(0.0, abs=1e-9)                      # no --init: the model's optimum

@@ -58,13 +58,14 @@ def solve_through_the_photograph(args) -> None:
         if perceived_path:
             write_exr(perceived_path, result.perceived)
     report = {"method": "photograph", "iterations": result.iterations, "seconds": result.seconds,
-              "started_from": "--init " + args.init if args.init else "the fast light-field solve", **result.judged}
+              "started_from": "--init " + args.init if args.init else "the fast light-field solve",
+              "start_below_model_optimum_db": result.gap_db, **result.judged}
     if args.json:
         print(json_text(report))
         return
     judge = result.judged["loop"]
     print(f"photograph loop: {result.iterations} iterations in {result.seconds:.1f} s, started from "
-          f"{report['started_from']}")
+          f"{report['started_from']} ({result.gap_db:.2f} dB below the analytic model's optimum)")
     print(f"judged by an independent photograph (hole sampling, {judge['rays_per_cell']} rays per cell, seed "
           f"{judge['seed']}; noise floor {judge['noise_floor_db']:.2f} dB):")
     for name in ("start", "loop"):

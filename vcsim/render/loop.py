@@ -22,15 +22,25 @@ of f with the model's curvature, ``l <- clip(l - (2 (P^T M P + eps D) / |M|)^-1 
 gradients on P, :data:`CG_STEPS`; ``eps D``, ``D = P^T 1``, holds still the pixels no cell sees):
 were the photograph exactly P, one step would land on the unconstrained least-squares solution;
 where it is not, the gradient G is the photograph's, so the loop's fixed points are the
-photograph's own optimum, not the model's. Measured on a 48 x 32-pinhole crop of the iPod 6 deg off
-the Navarro eye's axis, started from the on-axis reduction's pattern (25.97 dB in the independent
-photograph): plain projected gradient descent at the analytic solve's safe step gained 0.06 dB in
-60 iterations, with Nesterov momentum 1.7 dB in 150; preconditioned, 8.7 dB in 30 (34.66 dB at 256
-rays per cell per render; the traced eye's analytic solve: 37.99 dB). The noise is averaged, not
-followed: the returned pattern is the running (Polyak-Ruppert) mean of the iterates after the first
-:data:`BURN_IN` fraction. The loop stops after ``iterations`` or ``budget_s`` seconds; it never
-judges itself: its numbers come from an independent photograph (:data:`JUDGE_SEED`, never used in
-the loop, :data:`JUDGE_RAYS` rays per cell), which judges the start too, the same way.
+photograph's own optimum, not the model's. The floor eps trades speed for noise (a step's noise
+in the image is up to 1/(4 eps) times the gradient's): it ramps geometrically to 3 at the last
+iteration (:func:`floor_at`) from a first floor set by how far the analytic model says the start
+lies below its own optimum (:func:`first_floor`, :func:`model_gap_db`: 3 at the model's optimum,
+where the photograph can only correct the model's small error; 0.2 at 1 dB below it or more, where
+large steps pay). Measured on a 48 x 32-pinhole crop of the iPod 6 deg off the Navarro eye's axis,
+started from the on-axis reduction's pattern (26.33 dB in the independent photograph; the traced
+eye's analytic solve: 36.85 dB), 20 iterations at 256 rays per cell per render: eps fixed at 3,
+29.03 dB; at 1, 31.51; at 0.3, 33.74; ramped 0.2 -> 3, 33.22 dB. Where the start is the model's
+optimum and the model is right (the thin lens at its analytic solve, 31.14 dB) eps fixed at 0.3
+loses 0.21 dB; on the full iPod, 20 iterations ramped from 0.2 lost 0.11-0.15 dB from every
+start at its model's optimum (``vcsim figure loop``), which the first floor of 3 there avoids.
+Earlier, on the same crop: plain projected gradient descent at the analytic
+solve's safe step gained 0.06 dB in 60 iterations, with Nesterov momentum 1.7 dB in 150. The
+noise is averaged, not followed: the returned pattern is the running (Polyak-Ruppert) mean of the
+iterates after the first :data:`BURN_IN` fraction. The loop stops after ``iterations`` or
+``budget_s`` seconds; it never judges itself: its numbers come from an independent photograph
+(:data:`JUDGE_SEED`, never used in the loop, :data:`JUDGE_RAYS` rays per cell), which judges the
+start too, the same way.
 
 Hole sampling, not the film: measured on a 32 x 24-pinhole iPod crop, a film render through the
 path-replay integrator (``prb``) at 32 samples per film pixel (one pixel per cell) gives a forward
@@ -66,7 +76,8 @@ BURN_IN = 0.5            # the first half of the iterates is not averaged
 JUDGE_SEED = 1_000_003   # the independent photograph's seed (the loop's are 1, 2, ... 2N)
 JUDGE_RAYS = 4096        # its rays per cell (16 passes)
 DEFAULT_ITERATIONS = 40
-PRECONDITIONER_EPS = 3.0   # the curvature floor, times D = P^T 1 (0.5 is faster but loses to the renders noise)
+PRECONDITIONER_EPS = (0.2, 3.0)   # the curvature floor eps, times D = P^T 1: its smallest and its largest
+FULL_RAMP_GAP_DB = 1.0     # a start this far below the model's optimum (or farther) ramps from the smallest
 CG_STEPS = 20              # conjugate-gradient steps of each preconditioned step
 
 
@@ -83,6 +94,7 @@ class LoopResult:
     judged: dict                  # {"start": metrics, "loop": metrics} of the independent photographs
     perceived: np.ndarray | None  # the loop pattern's independent photograph (perceived cells)
     snapshots: list               # (iterations, seconds, pattern) at the checkpoints
+    gap_db: float                 # how far the start lay below the analytic model's optimum (model dB)
 
 
 def check_loop(cfg, target: np.ndarray, *, iterations: int | None, budget_s: float | None, init=None) -> None:
@@ -152,7 +164,32 @@ def photograph_gradient(photo: _Photograph, pattern: np.ndarray, goal: np.ndarra
     return 2.0 / n * photo.adjoint(pattern, residual, seeds[1]), float((residual ** 2).sum() / n)
 
 
-def preconditioned(P, gradient: np.ndarray, mask: np.ndarray, weight: np.ndarray) -> np.ndarray:
+def first_floor(gap_db: float) -> float:
+    """The curvature floor of the first iteration for a start ``gap_db`` below the analytic model's
+    optimum (:func:`model_gap_db`): the largest :data:`PRECONDITIONER_EPS` at the optimum (there the
+    photograph can only correct the model's error, and large steps would only add noise), falling
+    geometrically to the smallest at :data:`FULL_RAMP_GAP_DB` and beyond."""
+    small, large = PRECONDITIONER_EPS
+    return large * (small / large) ** min(1.0, max(gap_db, 0.0) / FULL_RAMP_GAP_DB)
+
+
+def floor_at(k: int, planned: int, first: float) -> float:
+    """The curvature floor eps of iteration ``k`` (from 0) of ``planned``: geometric from ``first``
+    (:func:`first_floor`) to the largest :data:`PRECONDITIONER_EPS` at the last -- large steps while
+    the pattern is far from the photograph's optimum, damped ones once the render's noise dominates
+    the gradient (a step's noise in the image is up to 1/(4 eps) times the gradient's)."""
+    last = PRECONDITIONER_EPS[1]
+    return first * (last / first) ** (min(k, planned - 1) / max(planned - 1, 1))
+
+
+def model_gap_db(P, start: np.ndarray, optimum: np.ndarray, goal: np.ndarray, mask: np.ndarray) -> float:
+    """How far (dB of the analytic model's PSNR over ``mask``) ``start`` lies below ``optimum``."""
+    def mse(pattern):
+        return float(np.mean(((P.apply(pattern) - goal) ** 2)[mask]))
+    return metrics.db_of_mse(mse(optimum)) - metrics.db_of_mse(mse(start))
+
+
+def preconditioned(P, gradient: np.ndarray, mask: np.ndarray, weight: np.ndarray, eps: float) -> np.ndarray:
     """``(2 (P^T M P + eps D) / |M|)^-1 gradient`` by conjugate gradients (SciPy, :data:`CG_STEPS`) on
     the analytic operator: the Gauss-Newton step of the photograph's objective with the model's
     curvature (``eps D``, D = P^T 1, keeps the unseen pixels still)."""
@@ -162,7 +199,7 @@ def preconditioned(P, gradient: np.ndarray, mask: np.ndarray, weight: np.ndarray
     def curvature(v):
         v = v.reshape(shape)
         seen = P.adjoint(np.where(mask, P.apply(v), 0.0)).astype(np.float64)
-        return (2.0 / n * (seen + PRECONDITIONER_EPS * weight * v)).ravel()
+        return (2.0 / n * (seen + eps * weight * v)).ravel()
     step, _ = cg(LinearOperator((gradient.size,) * 2, matvec=curvature, dtype=np.float64), gradient.ravel(),
                  maxiter=CG_STEPS)
     return step.reshape(shape)
@@ -200,24 +237,29 @@ def solve_through_photograph(source, target: np.ndarray, *, init: np.ndarray | N
         iterations = DEFAULT_ITERATIONS
     P = projection_for(hardware)
     mask = judged_cells(P)
-    start = solve(P, target, bias=bias).pattern if init is None else np.asarray(init, dtype=np.float64)
+    started = time.perf_counter()                 # the loop's seconds include its model's solve
+    optimum = solve(P, target, bias=bias).pattern
+    start = optimum if init is None else np.asarray(init, dtype=np.float64)
     goal = scaled_target(target, bias)
+    gap_db = model_gap_db(P, start, optimum, goal, mask)
+    first = first_floor(gap_db)
     weight = P.column_sums().astype(np.float64)
     mi = use_variant()
-    started, history, snapshots = time.perf_counter(), [], []
+    history, snapshots = [], []
     x, average, averaged = start.copy(), np.zeros_like(start), 0
     bar = progress_bar(total=iterations or 0, desc="photograph loop", enabled=progress)
     with loaded_scene(mi, hardware, start) as scene:
         photo = _Photograph(mi, scene, hardware, rays_per_cell)
-        k, planned = 0, iterations
+        k, planned, first_began = 0, iterations, time.perf_counter()
         while (iterations is None or k < iterations) and (budget_s is None or time.perf_counter() - started < budget_s):
             base = seed * 2**20 + 2 * k + 1
             gradient, objective = photograph_gradient(photo, x, goal, mask, (base, base + 1))
-            x = np.clip(x - preconditioned(P, gradient, mask, weight), 0.0, 1.0)
+            x = np.clip(x - preconditioned(P, gradient, mask, weight, floor_at(k, planned or 1, first)), 0.0, 1.0)
             history.append(objective)
             k += 1
             if planned is None:             # a budget: as many iterations as the first one's time allows
-                planned = max(1, int(budget_s / (time.perf_counter() - started)))
+                now = time.perf_counter()
+                planned = max(1, 1 + int((budget_s - (now - started)) / (now - first_began)))
             if k > BURN_IN * planned:       # the running mean of the later iterates
                 averaged += 1
                 average += (x - average) / averaged
@@ -229,11 +271,11 @@ def solve_through_photograph(source, target: np.ndarray, *, init: np.ndarray | N
     pattern = average if averaged else x
     seconds = time.perf_counter() - started
     if not judge:
-        return LoopResult(pattern, start, goal, k, seconds, history, {}, None, snapshots)
+        return LoopResult(pattern, start, goal, k, seconds, history, {}, None, snapshots, gap_db)
     (start_judged, _), (loop_judged, perceived) = (judge_by_photograph(hardware, p, goal, mask, seed)
                                                    for p in (start, pattern))
     return LoopResult(pattern, start, goal, k, seconds, history, {"start": start_judged, "loop": loop_judged},
-                      perceived, snapshots)
+                      perceived, snapshots, gap_db)
 
 
 def judge_by_photograph(hardware, pattern: np.ndarray, goal: np.ndarray, mask: np.ndarray, seed: int = 0,

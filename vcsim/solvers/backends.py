@@ -115,13 +115,13 @@ class SlicedMatrix:
     The rows are sorted by length within windows of :data:`WINDOW` rows (so a slice's rows are
     alike and little is padded, while the lanes stay near each other on the panel), then cut into
     slices of :data:`SLICE`: entry ``q`` of the slice's lane ``l`` lies at ``start[s] + q C + l``,
-    padded with zeros on column 0, ``width[s]`` the slice's longest row; ``order`` maps a lane to
-    its row and ``place`` a row to its lane.
+    padded with zeros on column 0, ``width[s]`` the slice's longest row; ``lane[r]`` is row r's lane.
     """
 
     def __init__(self, matrix, module):
         self.m = module
-        self.n_rows, self.n_cols = n_rows, _ = matrix.shape
+        n_rows = self.n_rows = matrix.shape[0]
+        self.n_cols = matrix.shape[1]
         indptr = matrix.indptr.astype(np.int64)
         lengths = np.diff(indptr)
         order = np.lexsort((-lengths, np.arange(n_rows) // WINDOW))            # lane -> row
@@ -130,8 +130,10 @@ class SlicedMatrix:
         width[:n_rows] = lengths[order]
         width = width.reshape(n_slices, SLICE).max(axis=1)
         start = np.concatenate([[0], np.cumsum(width * SLICE)])
-        memory.require(8.0 * start[-1], f"the {n_rows}x{self.n_cols} matrix in sliced ELLPACK form "
-                                        f"({start[-1]:.3g} stored entries)")
+        what = f"the {n_rows}x{self.n_cols} matrix in sliced ELLPACK form ({start[-1]:.3g} stored entries)"
+        if start[-1] >= 2**32:
+            raise VcsimError(f"{what} is beyond the 32-bit indices of the Dr.Jit kernels: use --backend numpy")
+        memory.require(8.0 * start[-1], what)
         lane = np.empty(n_rows, dtype=np.int64)
         lane[order] = np.arange(n_rows)                                          # row -> lane
         lane_of_entry = np.repeat(lane, lengths)
@@ -142,7 +144,7 @@ class SlicedMatrix:
         values[place], columns[place] = matrix.data, matrix.indices
         self.values, self.columns = module.Float(values), module.UInt32(columns)
         self.width, self.start = module.UInt32(width.astype(np.uint32)), module.UInt32(start[:-1].astype(np.uint32))
-        self.order, self.lane = module.UInt32(order.astype(np.uint32)), module.UInt32(lane.astype(np.uint32))
+        self.lane = module.UInt32(lane.astype(np.uint32))
         self.stored = int(start[-1])
 
     def times(self, x, channels: int):
