@@ -136,9 +136,8 @@ class SlicedMatrix:
         memory.require(8.0 * start[-1], what)
         lane = np.empty(n_rows, dtype=np.int64)
         lane[order] = np.arange(n_rows)                                          # row -> lane
-        lane_of_entry = np.repeat(lane, lengths)
-        place = (start[lane_of_entry // SLICE] + lane_of_entry % SLICE
-                 + (np.arange(matrix.nnz) - np.repeat(indptr[:-1], lengths)) * SLICE)
+        row_base = start[lane // SLICE] + lane % SLICE - indptr[:-1] * SLICE     # entry e of row r: + e C
+        place = np.repeat(row_base, lengths) + np.arange(0, matrix.nnz * SLICE, SLICE)
         values = np.zeros(start[-1], dtype=np.float32)
         columns = np.zeros(start[-1], dtype=np.uint32)
         values[place], columns[place] = matrix.data, matrix.indices
