@@ -39,12 +39,12 @@ from vcsim.solvers.backends import arrays_for, backend_problem
 from vcsim.solvers.lightfield import solve_fast, solve_lbfgsb
 
 PIPELINES = ("seed", "analytic_lbfgsb", "fast", "fast_to_seed_psnr", "fast_llvm", "fast_cuda")
+BACKEND_OF = {"fast": "numpy", "fast_llvm": "llvm", "fast_cuda": "cuda"}   # the fast solve's pipelines
 
 
 def default_pipelines() -> list[str]:
     """The seed's and ours, and the fast solve on each Dr.Jit backend this machine has."""
-    return [p for p in PIPELINES if not p.startswith("fast_") or p == "fast_to_seed_psnr"
-            or backend_problem(p.removeprefix("fast_")) is None]
+    return [p for p in PIPELINES if p not in BACKEND_OF or backend_problem(BACKEND_OF[p]) is None]
 
 
 def bench_solve(config: str = "ipod-touch4", overrides=(), sizes=(64, 128, 256), target: str = "camera",
@@ -61,8 +61,8 @@ def bench_solve(config: str = "ipod-touch4", overrides=(), sizes=(64, 128, 256),
     for name in pipelines:
         if name not in PIPELINES:
             raise VcsimError(f"unknown pipeline {name!r} (known: {', '.join(PIPELINES)})")
-        if name.startswith("fast_") and name != "fast_to_seed_psnr" and backend_problem(name[5:]):
-            raise VcsimError(backend_problem(name[5:]))
+        if name in BACKEND_OF and backend_problem(BACKEND_OF[name]):
+            raise VcsimError(backend_problem(BACKEND_OF[name]))
     if "fast_to_seed_psnr" in pipelines and "seed" not in pipelines:
         raise VcsimError("the pipeline fast_to_seed_psnr stops at the seed's PSNR: it needs the pipeline seed")
     base = load_config(config, list(overrides))
@@ -110,15 +110,14 @@ def _bench_solve_size(cfg, target: str, repeats: int, progress: bool, pipelines:
     for name in pipelines:
         if name == "seed":
             seed_matrix, seed_build = timed(lambda: sampled_projection(cfg, progress=progress))
-            seed_result = solve_lbfgsb(P, goal, matrix=seed_matrix, progress=progress)
-            rows.append(seed := row("seed", seed_build, seed_result.seconds, seed_result))
+            rows.append(seed := row("seed", seed_build, *_timed_lbfgsb(P, goal, seed_matrix, progress)))
         elif name == "analytic_lbfgsb":
             explicit, build = timed(lambda: LightFieldProjection(cfg).sparse())
             rows.append(row(name, build, *_timed_lbfgsb(P, goal, explicit, progress)))
         elif name == "fast_to_seed_psnr":
             rows.append(fast_pipeline(name, stop_objective=10 ** (-seed["psnr_db"] / 10)))
         else:
-            rows.append(fast_pipeline(name, "numpy" if name == "fast" else name[5:]))
+            rows.append(fast_pipeline(name, BACKEND_OF[name]))
     if "seed" in pipelines:
         for r in rows:
             r["ratio"] = seed["total_s"] / r["total_s"]
@@ -126,6 +125,7 @@ def _bench_solve_size(cfg, target: str, repeats: int, progress: bool, pipelines:
 
 
 def _timed_lbfgsb(P, goal, matrix, progress: bool):
+    """L-BFGS-B on ``matrix`` (judged by the analytic ``P``): its seconds and its result."""
     result = solve_lbfgsb(P, goal, matrix=matrix, progress=progress)
     return result.seconds, result
 

@@ -115,18 +115,15 @@ def cmd_forward(args) -> None:
 
 def cmd_solve(args) -> None:
     from vcsim.images.io import write_exr
+    from vcsim.solvers.backends import backend_for
     from vcsim.solvers.methods import format_outcome, solve_method
+    args.backend = backend_for(args.method, args.backend)     # one line, before anything is read or written
     if args.method == "photograph":
-        if args.backend not in (None, "numpy"):
-            raise VcsimError("a backend applies to the fast light-field solve, not photograph")
         from vcsim.cli.photographs import solve_through_the_photograph
         return solve_through_the_photograph(args)
     for option in ("init", "budget"):
         if getattr(args, option) is not None:
             raise VcsimError(f"--{option} applies to --method photograph, not {args.method}")
-    if args.method == "fast":
-        from vcsim.solvers.backends import pick_backend
-        args.backend = pick_backend(args.backend)      # one line, before anything is read or written
     stem = Path(args.out).with_suffix("")
     layer_paths = [f"{stem}.layer{i + 1}.exr" for i in range(args.layers)] if args.method == "multilayer" else []
     with outputs_of(args) as out:

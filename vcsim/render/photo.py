@@ -53,25 +53,14 @@ def overlap_weights(cell_edges: np.ndarray, pixel_edges: np.ndarray) -> np.ndarr
     return np.clip(hi - lo, 0, None) / np.diff(cell_edges)[:, None]
 
 
-def _cell_weights(cfg: DisplayConfig, film: Film) -> tuple[np.ndarray, np.ndarray]:
-    """(h, H) and (w, W): each light-field cell's share of each film row and column."""
+def film_to_perceived(cfg: DisplayConfig, film: Film, image: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """Box-integrate a film image (H, W[, C]) over the light-field cells; divide by ``scale``."""
     kp = cfg.pinhole_pitch_mm
     cells_x = -cfg.width_mm / 2 + np.arange(cfg.lightfield_width + 1) * kp
     cells_y = np.arange(cfg.lightfield_height + 1) * kp - cfg.height_mm / 2   # down from the top
-    return overlap_weights(cells_y, film.edges_y_down()), overlap_weights(cells_x, film.edges_x())
-
-
-def film_to_perceived(cfg: DisplayConfig, film: Film, image: np.ndarray, scale: float = 1.0) -> np.ndarray:
-    """Box-integrate a film image (H, W[, C]) over the light-field cells; divide by ``scale``."""
-    ay, ax = _cell_weights(cfg, film)
+    ax = overlap_weights(cells_x, film.edges_x())
+    ay = overlap_weights(cells_y, film.edges_y_down())
     return np.einsum("ir,rc...,jc->ij...", ay, image, ax, optimize=True) / scale
-
-
-def perceived_to_film(cfg: DisplayConfig, film: Film, cells: np.ndarray, scale: float = 1.0) -> np.ndarray:
-    """The adjoint of :func:`film_to_perceived`: (h, w) cell values to the (H, W) film image whose
-    inner product with any film image is that image's perceived cells' inner product with them."""
-    ay, ax = _cell_weights(cfg, film)
-    return ay.T @ cells @ ax / scale
 
 
 def check_photograph(cfg: DisplayConfig, spp: int, passes: int, film_px_per_cell: int = 3) -> Film:

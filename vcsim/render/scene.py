@@ -167,12 +167,6 @@ def exposure(cfg: DisplayConfig, conventional: bool = False) -> float:
     return open_fraction * cfg.panel.fill_factor * spacer
 
 
-def integrator_depth(cfg: DisplayConfig, conventional: bool = False) -> int:
-    """The path integrator's ``max_depth``: 1 in air (the panel seen directly through a hole),
-    :data:`SPACER_MAX_DEPTH` with a spacer (its internal reflections)."""
-    return SPACER_MAX_DEPTH if cfg.spacer.index > 1 and not conventional else 1
-
-
 def panel_texture(cfg: DisplayConfig, pattern) -> np.ndarray:
     """The panel's RGB emission texture for a (grey or RGB) pattern: one texel per pixel, or for
     ``rgb-stripes`` three per pixel (R | G | B), each carrying 3x its channel and 0 in the others."""
@@ -408,7 +402,7 @@ def scene_xml(source, *, conventional: bool = False, film_px_per_cell: int = 3, 
     check_renderable(cfg)
     film = film_for(cfg, film_px_per_cell)
     spacer = cfg.spacer.index > 1 and not conventional
-    depth = integrator_depth(cfg, conventional)
+    depth = SPACER_MAX_DEPTH if spacer else 1
     panel_z = 0.0 if conventional else -cfg.spacer.gap_mm
     what = ("a conventional display: the panel at the display plane, no mask" if conventional else
             f"{cfg.name or 'display'}: panel {cfg.panel.width_px}x{cfg.panel.height_px} at "

@@ -57,6 +57,16 @@ def pick_backend(name: str | None = None) -> str:
     return name
 
 
+def backend_for(method: str, name: str | None) -> str:
+    """The backend a solve by ``method`` iterates on: for ``fast``, ``name`` checked (or the fastest,
+    :func:`pick_backend`); any other method runs on numpy and refuses another backend (one line)."""
+    if method == "fast":
+        return pick_backend(name)
+    if name not in (None, "numpy"):
+        raise VcsimError(f"a backend applies to the fast light-field solve, not {method}")
+    return "numpy"
+
+
 _RESIDENT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()   # operator -> {backend: (P, P^T)}
 
 
@@ -144,7 +154,6 @@ class SlicedMatrix:
         self.values, self.columns = module.Float(values), module.UInt32(columns)
         self.width, self.start = module.UInt32(width.astype(np.uint32)), module.UInt32(start[:-1].astype(np.uint32))
         self.lane = module.UInt32(lane.astype(np.uint32))
-        self.stored = int(start[-1])
 
     def times(self, x, channels: int):
         """``M x`` for ``x`` flat (columns x channels, channel fastest): one lane per row and channel."""

@@ -23,7 +23,7 @@ from vcsim.images.patterns import colour_target, scaled_target, uncorrected_patt
 from vcsim.optics import geometry_report
 from vcsim.optics.regime import regime_flags
 from vcsim.projection import ChannelProjection, LightFieldProjection, judged_cells, projection_for
-from vcsim.solvers.backends import pick_backend
+from vcsim.solvers.backends import backend_for
 from vcsim.solvers.channels import solve_channels
 from vcsim.solvers.lightfield import METHODS, SolveResult
 
@@ -183,9 +183,7 @@ def solve_method(source, target: np.ndarray, method: str = "fast", *, bias: floa
         raise VcsimError(f"a bias applies to light-field prefiltering ({', '.join(METHODS)}), not {method}")
     if layers < 1:
         raise VcsimError(f"a multilayer display needs at least 1 layer (got {layers})")
-    if backend not in (None, "numpy") and method != "fast":
-        raise VcsimError(f"a backend applies to the fast light-field solve, not {method}")
-    backend = pick_backend(backend) if method == "fast" else "numpy"
+    backend = backend_for(method, backend)
     if iterations is not None and iterations < 1:
         raise VcsimError(f"iterations must be >= 1 (got {iterations})")
     if cfg.eye.chromatic and method not in METHODS:
