@@ -426,6 +426,10 @@ CASES = {   # name: (command line, a phrase its one-line message must contain: t
                                   "mine.toml was not written by vcsim as a TOML config"),
     "config onto a text file": (["config", *IPOD, "-o", "mine.txt", "--force"], "give it the .toml suffix"),
     "config onto its own input": (["config", "small.toml", "-o", "small.toml", "--force"], "also an input"),
+    "solve into the current folder": (["solve", *IPOD, "camera", "--out", "."], "output . is an EXR image"),
+    "multilayer into the current folder": (["solve", *IPOD, "camera", "--method", "multilayer", "--out", "."],
+                                           "output . is an EXR image"),
+    "render into the current folder": (["render", *IPOD, "pattern.exr", "-o", "."], "output . is an EXR image"),
     # ---- the solve's backends ----
     "solve on an unknown backend": (["solve", *IPOD, "camera", "--out", "p.exr", "--backend", "numba"],
                                     "unknown backend 'numba' (known: numpy, llvm, cuda)"),

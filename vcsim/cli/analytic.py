@@ -124,11 +124,11 @@ def cmd_solve(args) -> None:
     for option in ("init", "budget"):
         if getattr(args, option) is not None:
             raise VcsimError(f"--{option} applies to --method photograph, not {args.method}")
-    stem = Path(args.out).with_suffix("")
-    layer_paths = [f"{stem}.layer{i + 1}.exr" for i in range(args.layers)] if args.method == "multilayer" else []
     with outputs_of(args) as out:
-        pattern_path = out.file(args.out, "exr")
+        pattern_path = out.file(args.out, "exr")          # checked before the layers' names are derived from it
         perceived_path = args.perceived and out.file(args.perceived, "exr")
+        stem = Path(args.out).with_suffix("")
+        layer_paths = [f"{stem}.layer{i + 1}.exr" for i in range(args.layers)] if args.method == "multilayer" else []
         layer_files = [out.file(path, "exr") for path in layer_paths]
         cfg = config_of(args)
         target = read_target(args.target, cfg, args.resize)

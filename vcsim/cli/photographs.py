@@ -77,11 +77,12 @@ def solve_through_the_photograph(args) -> None:
 def cmd_render(args) -> None:
     from vcsim.images.io import write_exr
     from vcsim.render import render_perceived
-    stem = Path(args.output).with_suffix("")
-    perceived_path = args.perceived or f"{stem}.perceived.exr"
-    variance_path = args.variance or f"{stem}.variance.exr"
     with outputs_of(args) as out:
-        staged = [out.file(path, "exr") for path in (args.output, perceived_path, variance_path)]
+        staged = [out.file(args.output, "exr")]           # checked before the other names are derived from it
+        stem = Path(args.output).with_suffix("")
+        perceived_path = args.perceived or f"{stem}.perceived.exr"
+        variance_path = args.variance or f"{stem}.variance.exr"
+        staged += [out.file(path, "exr") for path in (perceived_path, variance_path)]
         cfg = config_of(args)
         pattern = read_pattern(args.pattern, cfg)
         photo = render_perceived(cfg, pattern, estimator=args.estimator, samples=args.samples, seed=args.seed,
