@@ -122,15 +122,51 @@ def test_short_wavelengths_give_the_geometric_operator():
     assert misses[2] < 1e-4
 
 
-def test_aberrated_eye_is_assembled_explicitly_with_the_same_contract(monkeypatch):
+def _coupled_wave(cfg, monkeypatch, quadrature=None):
+    """The wave operator of an eye coupling x and y, and the explicit matrix of its own tables
+    (``fy Wt fx^T`` gathered per cell by :func:`assembly.pairs_to_csr`, no truncation)."""
+    seen = {}
+    coupled = assembly.KroneckerTerms.coupled.__func__
+
+    def spy(cls, tx, ty, weight_t, *rest):
+        seen.update(tx=tx, ty=ty, weight_t=weight_t)
+        return coupled(cls, tx, ty, weight_t, *rest)
+    monkeypatch.setattr(assembly.KroneckerTerms, "coupled", classmethod(spy))
+    P = LightFieldProjection(wave(cfg), quadrature, dtype=np.float64)
+    tx, ty = seen["tx"], seen["ty"]
+    fx, fy = (t.length.reshape(t.valid.size, -1) for t in (tx, ty))
+    return P, assembly.pairs_to_csr(P.cfg, tx, ty, fy @ (seen["weight_t"] @ fx.T))
+
+
+def test_a_coupling_eye_keeps_the_contract_within_its_tolerance(monkeypatch):
+    """Coma couples x and y: the operator is truncated Kronecker terms. White stays exactly white,
+    the adjoint is exact, and it equals the explicit matrix of the same tables to a small fraction
+    of what diffraction changes; a tighter tolerance takes more terms and comes closer."""
     cfg = load_config("ipod-touch4", CROP + ['eye.model="zernike"', "eye.zernike_um=[0,0,0,0,0,0,0,0.4]"])
-    P = LightFieldProjection(wave(cfg), dtype=np.float64)
-    assert P._terms is None                                         # coma couples x and y
+    P, explicit = _coupled_wave(cfg, monkeypatch)
+    assert P._matrix is None and 2 <= P._terms.terms < 512 and P._terms.discarded <= Quadrature().coupling_tolerance
     np.testing.assert_allclose(P.apply(np.ones(P.pattern_shape))[P.interior()], 1.0, atol=1e-12)
     rng = np.random.default_rng(5)
     x, y = rng.random(P.pattern_shape), rng.random(P.perceived_shape)
     assert abs(np.sum(P.apply(x) * y) - np.sum(x * P.adjoint(y))) <= 1e-12 * np.sum(P.apply(x) * y)
-    # and its short-wavelength limit (the eye refuses such a wavelength: shorten the wave's own)
+    np.testing.assert_allclose(P.sparse() @ x.ravel(), P.apply(x).ravel(), rtol=1e-10, atol=1e-14)  # L-BFGS-B's
+    G = LightFieldProjection(cfg, dtype=np.float64)
+    inside = P.interior()
+    exact = (explicit @ x.ravel()).reshape(P.perceived_shape)
+    effect = np.sqrt(np.mean((exact - G.apply(x))[inside] ** 2))              # what diffraction changes
+    miss = {}
+    for tolerance in (1e-3, 1e-5, 1e-8):
+        Q, _ = _coupled_wave(cfg, monkeypatch, Quadrature(coupling_tolerance=tolerance))
+        miss[tolerance] = (Q._terms.terms, np.sqrt(np.mean((Q.apply(x) - exact)[inside] ** 2)) / effect)
+    print("terms and RMS miss (of the diffraction effect) at tolerance 1e-3 / 1e-5 / 1e-8:", miss)
+    assert miss[1e-3][0] < miss[1e-5][0] < miss[1e-8][0]
+    assert miss[1e-3][1] < 1e-2 and miss[1e-5][1] < 1e-3 and miss[1e-8][1] < 1e-6
+    assert miss[1e-5][1] < miss[1e-3][1] / 10 and miss[1e-8][1] < miss[1e-5][1] / 10
+
+
+def test_a_coupling_eye_tends_to_the_geometric_operator(monkeypatch):
+    """lambda -> 0 for an eye coupling x and y (the eye refuses such a wavelength: shorten the wave's own)."""
+    cfg = load_config("ipod-touch4", CROP + ['eye.model="zernike"', "eye.zernike_um=[0,0,0,0,0,0,0,0.4]"])
     G = LightFieldProjection(cfg, dtype=np.float64).sparse()
     of = Wave.of.__func__
     monkeypatch.setattr(Wave, "of", classmethod(

@@ -53,3 +53,12 @@ def test_bad_images_are_refused(tmp_path):
         check_radiance(np.array([0.5, 1.2]), "pattern")
     with pytest.raises(VcsimError, match="NaN"):
         check_radiance(np.array([np.nan]), "pattern")
+
+
+@pytest.mark.parametrize("size", [(4000, 1), (1, 3000), (7, 5)])
+def test_built_in_photographs_fit_any_aspect(size):
+    """A display far wider than tall (a strip) crops at least one row of the photograph."""
+    from vcsim.images.targets import make_target
+    width, height = size
+    image = make_target("camera", width, height)
+    assert image.shape[:2] == (height, width) and np.all(np.isfinite(image)) and 0 < image.mean() < 1

@@ -18,8 +18,8 @@ def _photo(loader):
     def make(width: int, height: int) -> np.ndarray:
         image = srgb_to_linear(loader().astype(np.float64) / 255.0)
         rows, cols = image.shape[:2]
-        keep_rows = min(rows, round(cols * height / width))
-        keep_cols = min(cols, round(rows * width / height))
+        keep_rows = min(rows, max(1, round(cols * height / width)))     # at least a row (a strip of a
+        keep_cols = min(cols, max(1, round(rows * width / height)))     # display far wider than tall)
         r0, c0 = (rows - keep_rows) // 2, (cols - keep_cols) // 2
         image = image[r0:r0 + keep_rows, c0:c0 + keep_cols]
         return np.clip(skimage.transform.resize(image, (height, width), anti_aliasing=True), 0, 1)

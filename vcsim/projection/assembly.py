@@ -1,7 +1,7 @@
 """Assembly of the per-axis tables into the operator: the explicit CSR matrix (:func:`assemble`,
 summed in a fixed order, bit-identical whatever the threads), its row blocks applied on a thread
-pool (:func:`row_blocks`, :func:`product`), and the Kronecker terms of a separable light field
-(:class:`KroneckerTerms`, the wave model's form).
+pool (:func:`row_blocks`, :func:`product`), and the Kronecker terms of the wave model's light
+field (:class:`KroneckerTerms`: exact for a separable eye, truncated for one coupling x and y).
 """
 
 from __future__ import annotations
@@ -170,6 +170,14 @@ def cells_to_csr(cfg: DisplayConfig, tx: AxisTable, ty: AxisTable, gx: np.ndarra
     return matrix
 
 
+def _gram_root(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(Q L^1/2, Q L^-1/2)`` of the Gram matrix ``table^T table = Q L Q^T``, its null space
+    (eigenvalues below 1e-14 of the largest) dropped: ``table Q L^-1/2`` is orthonormal."""
+    lam, q = np.linalg.eigh(table.T @ table)
+    keep = lam > max(float(lam.max()), 1e-300) * 1e-14
+    return q[:, keep] * np.sqrt(lam[keep]), q[:, keep] / np.sqrt(lam[keep])
+
+
 def kronecker_nnz_bound(ay_indptr: np.ndarray, ax_indptr: np.ndarray, h: int, w: int) -> int:
     """sum_r nnz(Ay_r) nnz(Ax_r), an upper bound on the explicit matrix's non-zeros, from the stacked
     factors' CSR row pointers (R blocks of h and of w rows). In int64: SciPy's int32 pointers
@@ -180,32 +188,85 @@ def kronecker_nnz_bound(ay_indptr: np.ndarray, ax_indptr: np.ndarray, h: int, w:
 
 
 class KroneckerTerms:
-    """The operator as ``P = sum_r Ay_r (x) Ax_r``: per-axis 1-D operators, for a separable light field.
+    """The operator as ``P = sum_r Ay_r (x) Ax_r``: per-axis 1-D operators.
 
-    With square holes and no x-y coupling in the eye, ``pair_weight = fy W fx^T`` (pupil-cell
-    weights W) factorises over the rows of W: grouping equal rows (a disk's rows pair up by its
-    symmetry: 16 groups for 32 cells), term r has ``Ay_r`` = the y table summed over its group's
-    pupil rows and ``Ax_r`` = the x table weighted by the group's row of W. Exact (no rank
-    truncation); ``P l = sum_r Ay_r L Ax_r^T`` costs ``R (nnz(Ay) W_px + nnz(Ax) h)`` instead of the
-    explicit matrix's non-zeros, which diffraction makes dense across each cell's blur (every
-    pixel a cell's blur covers reaches it through some view).
+    Each table pair (a pinhole's (cell, pixel) along one axis) carries one weight per term:
+    ``ay`` (y pairs, R) and ``ax`` (x pairs, R), so that the pair weights are ``ay ax^T``
+    (:meth:`separable`: exact; :meth:`coupled`: an eye coupling x and y, to a stated tolerance).
+    ``P l = sum_r Ay_r L Ax_r^T`` costs ``R (nnz(Ay_r) W_px + nnz(Ax_r) h)`` instead of the
+    explicit matrix's non-zeros, which diffraction makes dense across each cell's blur (every pixel
+    a cell's blur covers reaches it through some view). The terms run on the thread pool, each
+    through its own 1-D products (cache-sized), and are summed in a fixed order.
     """
 
-    def __init__(self, tx: AxisTable, ty: AxisTable, weight: np.ndarray, cfg: DisplayConfig, dtype):
+    def __init__(self, tx: AxisTable, ty: AxisTable, ay: np.ndarray, ax: np.ndarray, cfg: DisplayConfig,
+                 dtype, discarded: float = 0.0, row_scale: np.ndarray | None = None):
         h, w = cfg.lightfield_height, cfg.lightfield_width
+        self.cfg = cfg
         self.shape_y, self.shape_x = (h, cfg.panel.height_px), (w, cfg.panel.width_px)
-        rows, group = np.unique(weight.T, axis=0, return_inverse=True)           # (y inner, x inner)
-        members = (group.reshape(-1)[:, None] == np.arange(rows.shape[0])[None, :]).astype(float)
-        self.terms = rows.shape[0]
-        # sparse x dense, summed in index order: bit-identical whatever the BLAS or its threads
-        ay = sp.csr_matrix(ty.length.reshape(ty.valid.size, -1)) @ members     # (y pairs, R)
-        ax = sp.csr_matrix(tx.length.reshape(tx.valid.size, -1)) @ rows.T       # (x pairs, R)
+        self.terms = ay.shape[1]
+        self.discarded = discarded                   # relative Frobenius norm of what was left out
+        self.row_scale = None if row_scale is None else row_scale.astype(dtype)[..., None]   # (h, w, 1)
+        self.pairs = None                            # (x table, y table, ay, ax) for explicit(), or None
         self.ay = self._stack(ay, ty, self.shape_y, dtype)                     # (R h, H_px)
         self.ax = self._stack(ax, tx, self.shape_x, dtype)                     # (R w, W_px)
         self.nnz_bound = kronecker_nnz_bound(self.ay.indptr, self.ax.indptr, h, w)
-        ax_cat = sp.hstack([self.ax[r * w:(r + 1) * w] for r in range(self.terms)], format="csr")
-        self._apply = (row_blocks(self.ay), row_blocks(ax_cat))                 # Ay, [Ax_1 ... Ax_R]
-        self._adjoint = (row_blocks(ax_cat.T.tocsr()), row_blocks(self.ay.T.tocsr()))  # [Ax_r^T], [Ay_r^T]
+        self._ay = [self.ay[r * h:(r + 1) * h] for r in range(self.terms)]
+        self._ax = [self.ax[r * w:(r + 1) * w] for r in range(self.terms)]
+        self._ax_t = [a.T.tocsr() for a in self._ax]
+        self._ay_t = row_blocks(sp.hstack([a.T for a in self._ay], format="csr"))   # [Ay_1^T ... Ay_R^T]
+
+    @classmethod
+    def separable(cls, tx: AxisTable, ty: AxisTable, weight: np.ndarray, cfg: DisplayConfig, dtype):
+        """An eye without x-y coupling and square holes: ``pair_weight = fy W fx^T`` factorises over
+        the rows of the pupil-cell weights W, exactly. Equal rows are grouped (a disk's rows pair up
+        by its symmetry: 16 groups for 32 cells): term r has ``Ay_r`` = the y table summed over its
+        group's pupil rows and ``Ax_r`` = the x table weighted by the group's row of W."""
+        rows, group = np.unique(weight.T, axis=0, return_inverse=True)           # (y inner, x inner)
+        members = (group.reshape(-1)[:, None] == np.arange(rows.shape[0])[None, :]).astype(float)
+        # sparse x dense, summed in index order: bit-identical whatever the BLAS or its threads
+        ay = sp.csr_matrix(ty.length.reshape(ty.valid.size, -1)) @ members     # (y pairs, R)
+        ax = sp.csr_matrix(tx.length.reshape(tx.valid.size, -1)) @ rows.T       # (x pairs, R)
+        return cls(tx, ty, ay, ax, cfg, dtype)
+
+    @classmethod
+    def coupled(cls, tx: AxisTable, ty: AxisTable, weight_t: sp.csr_matrix, cfg: DisplayConfig, dtype,
+                tolerance: float):
+        """An eye coupling x and y (virtual pupil cells, :func:`block_weight`): ``pair_weight = fy Wt
+        fx^T`` with a Wt of full rank (every block x pupil row its own), truncated to the fewest
+        terms whose discarded part is at most ``tolerance`` of the pair weights' Frobenius norm.
+
+        The truncation is optimal in that norm (Eckart-Young in the tables' metric): with
+        ``fy^T fy = Qy Ly Qy^T`` (likewise x), ``fy Wt fx^T = Uy C Ux^T`` with orthonormal Uy, Ux and
+        the small core ``C = Ly^1/2 Qy^T Wt Qx Lx^1/2``; the core's leading singular vectors give
+        the terms. Exact as ``tolerance`` -> 0 (the core's rank: about 100 of 512 on the camera
+        preset, whose weights need 12 terms for 3e-5)."""
+        fx = tx.length.reshape(tx.valid.size, -1).astype(np.float64, copy=False)
+        fy = ty.length.reshape(ty.valid.size, -1).astype(np.float64, copy=False)
+        root_y, inverse_y = _gram_root(fy)
+        root_x, inverse_x = _gram_root(fx)
+        u, s, vt = np.linalg.svd(root_y.T @ (weight_t @ root_x), full_matrices=False)
+        energy = np.cumsum((s ** 2)[::-1])[::-1]                                    # energy[k]: s[k:]
+        left_out = np.sqrt(np.append(energy, 0.0) / max(float(energy[0]), 1e-300))
+        rank = max(1, int(np.argmax(left_out <= tolerance)))
+        scale = np.sqrt(s[:rank])
+        ay = fy @ (inverse_y @ (u[:, :rank] * scale))                                # (y pairs, rank)
+        ax = fx @ (inverse_x @ (vt[:rank].T * scale))
+        # each cell's row rescaled to its exact sum, (Cy fy) Wt (Cx fx)^T, Cy summing the pairs by cell:
+        # white stays exactly white, the truncation's error left only in how a row's weight is shared
+        by_cell = lambda table, values, cells: sp.csr_matrix(  # noqa: E731
+            (table.valid.ravel().astype(float), (table.cell.ravel(), np.arange(table.valid.size))),
+            shape=(cells, table.valid.size)) @ values
+        h, w = cfg.lightfield_height, cfg.lightfield_width
+        exact = by_cell(ty, fy, h) @ (weight_t @ by_cell(tx, fx, w).T)
+        kept = by_cell(ty, ay, h) @ by_cell(tx, ax, w).T
+        seen = np.abs(kept) > 1e-9 * max(float(np.abs(kept).max()), 1e-300)
+        row_scale = np.divide(exact, kept, out=np.ones_like(kept), where=seen)
+        terms = cls(tx, ty, ay, ax, cfg, dtype, float(left_out[rank]), row_scale)
+        # its explicit matrix gathered per cell from ay ax^T (every term reaches every pair: a sum of
+        # Kronecker products would hold each entry once per term); the tables' indices, not lengths
+        terms.pairs = tuple(AxisTable(None, t.cell, t.pixel, t.valid) for t in (tx, ty)) + (ay, ax)
+        return terms
 
     def _stack(self, values: np.ndarray, table: AxisTable, shape: tuple[int, int], dtype) -> sp.csr_matrix:
         """The R 1-D operators stacked: row ``r * cells + cell``, column the pixel, duplicates summed."""
@@ -220,26 +281,47 @@ class KroneckerTerms:
         return out
 
     def apply(self, pattern: np.ndarray) -> np.ndarray:
-        """(H_px, W_px, C) -> (h, w, C): ``sum_r Ay_r L Ax_r^T``."""
+        """(H_px, W_px, C) -> (h, w, C): ``sum_r Ay_r L Ax_r^T``, summed over r in order."""
         (h, n_y), (w, n_x), c = self.shape_y, self.shape_x, pattern.shape[2]
-        t = product(self._apply[0], pattern.reshape(n_y, n_x * c))                # (R h, W_px C): Ay_r L
-        t = t.reshape(self.terms, h, n_x, c).transpose(0, 2, 1, 3).reshape(self.terms * n_x, h * c)
-        return product(self._apply[1], t).reshape(w, h, c).transpose(1, 0, 2)     # sum_r Ax_r (Ay_r L)^T
+        flat = pattern.reshape(n_y, n_x * c)
+
+        def term(r):                                                             # (Ax_r (Ay_r L)^T)^T
+            rows = (self._ay[r] @ flat).reshape(h, n_x, c)
+            return self._ax[r] @ np.ascontiguousarray(rows.transpose(1, 0, 2)).reshape(n_x, h * c)
+        parts = parallel_map(term, range(self.terms))
+        total = parts[0]
+        for part in parts[1:]:
+            total += part
+        total = total.reshape(w, h, c).transpose(1, 0, 2)
+        return total if self.row_scale is None else total * self.row_scale
 
     def adjoint(self, perceived: np.ndarray) -> np.ndarray:
         """(h, w, C) -> (H_px, W_px, C): ``sum_r Ay_r^T Y Ax_r``."""
         (h, n_y), (w, n_x), c = self.shape_y, self.shape_x, perceived.shape[2]
-        z = product(self._adjoint[0], np.ascontiguousarray(perceived.transpose(1, 0, 2)).reshape(w, h * c))
-        z = z.reshape(self.terms, n_x, h, c).transpose(0, 2, 1, 3).reshape(self.terms * h, n_x * c)  # Y Ax_r
-        return product(self._adjoint[1], z).reshape(n_y, n_x, c)
+        if self.row_scale is not None:
+            perceived = perceived * self.row_scale
+        columns = np.ascontiguousarray(perceived.transpose(1, 0, 2)).reshape(w, h * c)      # Y^T
+        stacked = np.empty((self.terms, h, n_x, c), dtype=self.ay.dtype)
+
+        def term(r):                                                             # Y Ax_r = (Ax_r^T Y^T)^T
+            stacked[r] = (self._ax_t[r] @ columns).reshape(n_x, h, c).transpose(1, 0, 2)
+        parallel_map(term, range(self.terms))
+        return product(self._ay_t, stacked.reshape(self.terms * h, n_x * c)).reshape(n_y, n_x, c)
 
     def explicit(self) -> sp.csr_matrix:
-        """``sum_r kron(Ay_r, Ax_r)`` as one CSR matrix (cells row-major, pixels row-major)."""
-        (h, _), (w, _) = self.shape_y, self.shape_x
+        """``sum_r kron(Ay_r, Ax_r)`` as one CSR matrix (cells row-major, pixels row-major); for an eye
+        coupling x and y gathered per cell from the pair weights ``ay ax^T`` (:func:`pairs_to_csr`)."""
+        if self.pairs is not None:
+            tx, ty, ay, ax = self.pairs
+            entries = float(ay.shape[0]) * ax.shape[0]
+            memory.require(24.0 * entries, f"the explicit wave projection matrix (up to {entries:.3g} non-zeros)")
+            dtype = self.ay.dtype
+            out = pairs_to_csr(self.cfg, tx, ty, ay.astype(dtype) @ ax.T.astype(dtype))
+            return sp.diags(self.row_scale.ravel()) @ out
         memory.require(24.0 * self.nnz_bound,
                        f"the explicit wave projection matrix (up to {self.nnz_bound:.3g} non-zeros)")
         out = None
-        for r in range(self.terms):
-            part = sp.kron(self.ay[r * h:(r + 1) * h], self.ax[r * w:(r + 1) * w], format="csr")
+        for ay, ax in zip(self._ay, self._ax):
+            part = sp.kron(ay, ax, format="csr")
             out = part if out is None else out + part
         return out

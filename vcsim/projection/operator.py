@@ -50,8 +50,10 @@ The contract holds: all-ones gives exactly 1 in the interior (the kernel has uni
 truncated tail is renormalised), the adjoint is exact, and as lambda -> 0 the weights tend to the
 geometric ones (linearly in lambda). Diffraction lets every pixel under a cell's blur reach it,
 so the explicit matrix is dense across the blur; the operator is kept instead as a sum of
-Kronecker products of per-axis 1-D operators (:class:`_KroneckerTerms`, exact), built in about
-twice the geometric time. An eye whose wavefront couples x and y is assembled explicitly.
+Kronecker products of per-axis 1-D operators (:class:`KroneckerTerms`), built in about twice the
+geometric time: exact for an eye that does not couple x and y, and for one that does truncated
+to ``Quadrature.coupling_tolerance`` of the pair weights (optimal in their Frobenius norm), each
+cell's row rescaled to its exact sum so white stays white (:meth:`KroneckerTerms.coupled`).
 
 Approximations beyond the contract, tested in ``tests/test_projection.py`` (and, for the eye
 models, ``tests/test_projection_eyes.py``) against brute-force Monte Carlo with exact 3-D Snell
@@ -85,7 +87,7 @@ from vcsim.projection.assembly import KroneckerTerms, assemble, product, row_blo
 from vcsim.projection.cells import interior_cells
 from vcsim.projection.field_tables import traced_matrix
 from vcsim.projection.quadrature import Quadrature
-from vcsim.projection.tables import aberration_shifts, axis_table
+from vcsim.projection.tables import aberration_shifts, axis_table, block_weight
 from vcsim.projection.wave_tables import Wave
 from vcsim.util import memory
 
@@ -158,8 +160,10 @@ class LightFieldProjection:
         self.wave = wave = Wave.of(hardware, quad)
         tx = axis_table(cfg, cfg.panel.width_px, cfg.eye.offset_x_mm, quad, hole_edges, beta_x, extra_x, wave)
         ty = axis_table(cfg, cfg.panel.height_px, -cfg.eye.offset_y_mm, quad, hole_edges, beta_y, extra_y, wave)
-        if wave is not None and extra_x is None:   # the diffracted operator: a sum of Kronecker products
-            self._terms = KroneckerTerms(tx, ty, weight, cfg, dtype)
+        if wave is not None:                        # the diffracted operator: a sum of Kronecker products
+            self._terms = KroneckerTerms.separable(tx, ty, weight, cfg, dtype) if extra_x is None else \
+                KroneckerTerms.coupled(tx, ty, block_weight(weight, block, quad.pupil_cells, extra_x.shape[0],
+                                                            hole_weight.shape[0]), cfg, dtype, quad.coupling_tolerance)
             self._matrix = None
             seen = self._terms.nnz_bound > 0
         else:
@@ -236,23 +240,18 @@ def require_memory(source) -> None:
     """Refuse (one line, before any work) a projection whose matrix cannot fit in memory.
 
     A lower bound: each of the h w cells sees at least (blur / pinhole pitch)^2 pinholes, 40 bytes
-    per non-zero while it is assembled (the exact per-axis estimates follow in the build). With
-    the wave model and an eye that couples x and y the matrix is assembled explicitly and is
-    dense across the blur: each cell reaches every one of the (blur / pixel pitch)^2 pixels.
+    per non-zero while it is assembled (the exact per-axis estimates follow in the build: the
+    tables', and for the wave model's explicit matrix, which only L-BFGS-B and the Dr.Jit backends
+    ask for, its Kronecker terms' :meth:`KroneckerTerms.explicit`).
     ``source``: a :class:`~vcsim.hardware.Hardware` or what builds one (a configuration).
     """
     hardware = build_hardware(source)
     cfg = hardware.cfg
     h, w = cfg.lightfield_height, cfg.lightfield_width
-    blur_mm = 2 * max(hardware.blur_radius_mm)
-    dense = (cfg.optics.diffraction == "wave" and cfg.eye.model != "thin-lens"
-             and hardware.reduced.residual is not None)
-    pitch, what = (cfg.panel.pitch_mm, "pixels (wave optics, an eye coupling x and y: dense)") if dense else \
-        (cfg.pinhole_pitch_mm, "pinholes")
-    blur = max(1.0, blur_mm / pitch)
+    blur = max(1.0, 2 * max(hardware.blur_radius_mm) / cfg.pinhole_pitch_mm)
     memory.require(40.0 * h * w * blur**2,
                    f"the projection matrix (at least {h * w * blur**2:.3g} non-zeros: {w}x{h} cells, "
-                   f"each blurred over {blur:.3g}^2 {what})")
+                   f"each blurred over {blur:.3g}^2 pinholes)")
 
 
 def row_operator(source, quadrature: Quadrature | None = None) -> sp.csr_matrix:

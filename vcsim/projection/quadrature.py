@@ -37,6 +37,9 @@ class Quadrature:
                      them (:mod:`vcsim.projection.field_tables`)
     field_subsamples sub-samples per pupil cell in a traced eye's tables     4
                      (8 changes its error by < 0.01 %)
+    coupling_        the wave model with an eye coupling x and y: the       1e-4
+    tolerance        Kronecker terms' discarded share of the pair weights
+                     (relative Frobenius norm; ``KroneckerTerms.coupled``)
     ================ ====================================================== =======
     """
 
@@ -48,3 +51,4 @@ class Quadrature:
     diffraction_tail: float = 0.02
     field_node_mm: float = 20.0
     field_subsamples: int = 4
+    coupling_tolerance: float = 1e-4

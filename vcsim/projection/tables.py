@@ -158,10 +158,8 @@ def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratur
     cell_w = a / quad.pupil_cells
     alpha = (-a / 2 + cell_w * (np.arange(quad.pupil_cells)[:, None]
                                 + (np.arange(quad.subsamples)[None, :] + 0.5) / quad.subsamples))
-    if extra is not None:                       # the same pupil cells once per block of the other axis
-        alpha = np.broadcast_to(alpha, extra.shape).reshape(-1, quad.subsamples)
     hole_x = (np.arange(n_holes) + 0.5) * kp                       # (holes,)
-    slope, land0, land1 = panel_landing(cfg, hole_x, n_px, eye_offset, d_o, alpha)
+    slope, land0, land1 = panel_landing(cfg, hole_x, n_px, eye_offset, d_o, alpha)   # (holes, cells, subs)
 
     # ---- the box of (cell, pixel) pairs each pinhole can reach ----
     reach = land1 * s / 2
@@ -170,8 +168,8 @@ def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratur
     if wave is not None:                                             # the diffraction kernel's reach
         px_lo, px_hi = px_lo - wave.margin_px, px_hi + wave.margin_px
     shift = alpha * beta                                             # P = X + xi - alpha beta
-    if extra is not None:                                            # ... + the aberration's shift
-        shift = shift - extra.reshape(shift.shape)
+    if extra is not None:            # ... + the aberration's shift: the pupil cells once per block of
+        shift = (shift - extra).reshape(-1, quad.subsamples)        # the other axis ("virtual" cells)
     cell_lo = np.floor((hole_x - s / 2 - shift.max()) / kp).astype(int)
     cell_hi = np.floor((hole_x + s / 2 - shift.min()) / kp).astype(int)
     n_pix = int((px_hi - px_lo).max()) + 1
@@ -190,8 +188,9 @@ def axis_table(cfg: DisplayConfig, n_px: int, eye_offset: float, quad: Quadratur
         length, cell, pixel = geometric_overlaps(shift, land0, land1, hole_x, hole_edges, cell_lo, px_lo, n_cell,
                                                  n_pix, kp, p, half_emit)
     else:                # many virtual cells, each reaching few (cell, pixel) pairs: only those
-        length = local_overlaps(shift, land0, land1, reach, hole_x, hole_edges, cell_lo, px_lo,
-                                 n_cell, n_pix, kp, p, s, half_emit)
+        blocks = (1, extra.shape[0], 1)
+        length = local_overlaps(shift, np.tile(land0, blocks), np.tile(land1, blocks), np.tile(reach, blocks),
+                                hole_x, hole_edges, cell_lo, px_lo, n_cell, n_pix, kp, p, s, half_emit)
         cell = np.repeat(cell_lo[:, None] + np.arange(n_cell), n_pix, axis=1)    # dc-major pairs
         pixel = np.tile(px_lo[:, None] + np.arange(n_pix), (1, n_cell))
 

@@ -60,34 +60,84 @@ def wave_overlaps(shift, land0, land1, slope, gap: float, index: float, hole_x, 
     is ``kappa = k cos^3(theta) (dL/dx) / (dL/dt)``: direction sines per unit landing, mapped to
     the hole). The kernel is kept over the ``n_pix`` pixels of the hole's box and renormalised to
     the part's length there (white stays white; the dropped tail is at most ``diffraction_tail``).
-    Returns (holes, n_cell * n_pix, pupil cells, 1), pairs cell-major, like :func:`local_overlaps`.
+
+    ``land0``, ``land1``, ``slope``: (holes, pupil cells, subs), the panel side of each pupil
+    sample; ``shift``: (virtual cells, subs), where each sample is seen -- the pupil cells once
+    per block of an eye coupling x and y (block-major), whose shifts differ only in the cut: the
+    strips' potentials, which depend on the panel side alone, are computed once per pupil cell.
+    Returns (holes, n_cell * n_pix, virtual cells, 1), pairs cell-major, like :func:`local_overlaps`.
     """
-    n_holes, n_v = land0.shape[:2]
+    n_holes, n_u, n_sub = land0.shape
+    blocks = shift.shape[0] // n_u
     lever = refracted_offset_slope(slope, gap, index)                      # dL/dt at fixed x
     kappa = wave.k * land1 / lever / (1.0 + slope * slope) ** 1.5         # (holes, cells, subs)
-    memory.require(8.0 * land0.size * (n_pix + 3) * (len(wave.widths) + 6),
-                   f"the wave projection ({n_pix} panel pixels x {n_v} pupil cells per pinhole)")
+    memory.require(8.0 * n_holes * shift.size * (n_pix + 3) * (len(wave.widths) / blocks + 6),
+                   f"the wave projection ({n_pix} panel pixels x {shift.shape[0]} pupil cells per pinhole)")
     # ---- the panel edges that matter, in hole coordinates: box | emitting edges | box ----
     pix = px_lo[:, None] + np.arange(n_pix)
     if half_emit * 2 < p:
         emit = np.stack([pix * p + p / 2 - half_emit, pix * p + p / 2 + half_emit], axis=2).reshape(n_holes, -1)
-        lo_i, hi_i = np.arange(1, 2 * n_pix, 2), np.arange(2, 2 * n_pix + 1, 2)
+        lo_i, hi_i = slice(1, 2 * n_pix, 2), slice(2, 2 * n_pix + 1, 2)
     else:                                                                  # pixels tile: shared edges
         emit = np.concatenate([pix * p, (pix[:, -1:] + 1) * p], axis=1)
-        lo_i, hi_i = np.arange(1, n_pix + 1), np.arange(2, n_pix + 2)
+        lo_i, hi_i = slice(1, n_pix + 1), slice(2, n_pix + 2)
     panel = np.concatenate([px_lo[:, None] * p, emit, (px_lo[:, None] + n_pix) * p], axis=1)
-    edge = (panel[:, :, None, None] - land0[:, None]) / land1[:, None]     # (holes, edges, cells, subs)
-    scale = kappa[:, None]
+    edge = ((panel[:, :, None, None] - land0[:, None]) / land1[:, None])[:, :, None]  # (holes, edges, 1, cells, subs)
+    scale = kappa[:, None, None]
 
     # ---- the cut: the cell of the hole's left end, and where its right neighbour starts ----
-    pos = hole_x[:, None, None] - shift                                    # perceived hole centre
+    pos = (hole_x[:, None, None] - shift).reshape(n_holes, blocks, n_u, n_sub)      # perceived hole centre
     c_left = np.floor((pos - s / 2) / kp)
     cut = np.clip((c_left + 1) * kp - pos, -s / 2, s / 2)
-    dc_left = (c_left - cell_lo[:, None, None]).astype(np.int64)
+    dc_left = (c_left - cell_lo[:, None, None, None]).astype(np.int64)
 
-    # ---- potentials: the whole hole's, and its left part's (strips left of the cut, + the cut) ----
-    whole = np.zeros_like(edge)
-    left = np.zeros_like(edge)
+    choices, whole = _strip_potentials(edge, scale, wave)
+
+    # ---- the samples whose hole the cut splits between two cells (the others see it whole in one) ----
+    split = (cut > -s / 2) & (cut < s / 2)
+    hole, block, cell, sub = np.nonzero(split)
+    at = cut[split]
+    strip = np.searchsorted(wave.edges[1:], at, side="right")             # strips wholly left of the cut
+    inside = at > wave.edges[strip]                                        # not on a strip's edge
+    left = np.stack(choices)[2 * strip + inside, hole, :, 0, cell, sub]   # (samples, edges)
+    w0_cut, w1_cut = np.array(wave.widths)[strip].T
+    from_cut = edge[hole, :, 0, cell, sub] - at[:, None]
+    at_scale = kappa[hole, cell, sub]
+    left -= np.where(inside[:, None], sinc2_potential(at_scale[:, None] * w0_cut[:, None] * from_cut)
+                     - sinc2_potential(at_scale[:, None] * w1_cut[:, None] * from_cut), 0.0) \
+        / (w0_cut - w1_cut)[:, None]
+    right = whole[hole, :, 0, cell, sub] - left
+
+    # ---- per pixel, each sample's two parts (one cell each), averaged over the sub-samples ----
+    seen_whole = _per_pixel(whole, s, kappa[:, None], lo_i, hi_i)          # (holes, pixels, 1, cells, subs)
+    out = np.zeros((n_holes, n_cell, n_pix) + cut.shape[1:3])
+    slots = np.ix_(np.arange(n_holes), np.arange(blocks), np.arange(n_u))
+    for part, length, dc, all_here in ((left, at + s / 2, dc_left, cut >= s / 2),
+                                       (right, s / 2 - at, dc_left + 1, cut <= -s / 2)):
+        weight = np.where(all_here[:, None], seen_whole, 0.0)             # (holes, pixels, blocks, cells, subs)
+        weight[hole, :, block, cell, sub] = _per_pixel(part, length, at_scale, lo_i, hi_i)
+        first = dc.min(axis=3)                                             # a pupil cell's samples: 1-2 cells
+        for c in range(int((dc.max(axis=3) - first).max()) + 1):
+            target = first + c                                             # cells outside the box: dropped
+            kept = (dc == target[..., None]) & ((target >= 0) & (target < n_cell))[..., None]
+            seen = np.where(kept[:, None], weight, 0.0).mean(axis=4)
+            out[slots[0], np.clip(target, 0, n_cell - 1), :, slots[1], slots[2]] += seen.transpose(0, 2, 3, 1)
+    return out.reshape(n_holes, n_cell * n_pix, blocks * n_u, 1)
+
+
+def _per_pixel(part: np.ndarray, length, kappa: np.ndarray, lo_i: slice, hi_i: slice) -> np.ndarray:
+    """A part's weight per pixel, from its potentials at the edges (axis 1: box | pixel edges | box):
+    a difference across each pixel's edges, renormalised to the part's ``length`` over the box."""
+    weight = (part[:, hi_i] - part[:, lo_i]) / kappa[:, None]
+    box = (part[:, -1] - part[:, 0]) / kappa
+    weight *= np.divide(length, box, out=np.zeros_like(box), where=(length > 0) & (box > 0))[:, None]
+    return weight
+
+
+def _strip_potentials(edge: np.ndarray, scale: np.ndarray, wave: Wave) -> tuple[list, np.ndarray]:
+    """Per pupil cell, at the box and pixel edges: the whole hole's potential, and for a cut in
+    strip j the left part's before the cut's own term -- strips 0..j-1 whole (choice 2j) and strip
+    j from its start (choice 2j + 1)."""
     cache: dict[tuple[int, float], np.ndarray] = {}
 
     def potential(i: int, w: float) -> np.ndarray:                        # Psi(kappa w (X - e_i))
@@ -98,28 +148,10 @@ def wave_overlaps(shift, land0, land1, slope, gap: float, index: float, hole_x, 
     def strip_at_edge(i: int, w0: float, w1: float) -> np.ndarray:        # a strip's potential about e_i
         return (potential(i, w0) - potential(i, w1)) / (w0 - w1)
 
-    w0_cut, w1_cut = np.zeros_like(cut), np.zeros_like(cut)
+    before = np.zeros_like(edge)
+    choices = []
     for j, (w0, w1) in enumerate(wave.widths):
-        lo, hi = wave.edges[j], wave.edges[j + 1]
         start = strip_at_edge(j, w0, w1)
-        strip = start - strip_at_edge(j + 1, w0, w1)
-        whole += strip
-        left += np.where((cut >= hi)[:, None], strip, 0.0)
-        inside = (cut > lo) & (cut < hi)
-        w0_cut, w1_cut = np.where(inside, w0, w0_cut), np.where(inside, w1, w1_cut)
-        left += np.where(inside[:, None], start, 0.0)
-    split = w0_cut > 0                                                     # the cut is inside the hole
-    at_cut = np.where(split[:, None], sinc2_potential(scale * w0_cut[:, None] * (edge - cut[:, None]))
-                      - sinc2_potential(scale * w1_cut[:, None] * (edge - cut[:, None])), 0.0)
-    left -= at_cut / np.where(split, w0_cut - w1_cut, 1.0)[:, None]
-    right = whole - left
-
-    # ---- per pixel: a difference across its edges; renormalised over the box; sorted by cell ----
-    out = np.zeros((n_holes, n_cell, n_pix, n_v))
-    for part, length, dc in ((left, cut + s / 2, dc_left), (right, s / 2 - cut, dc_left + 1)):
-        weight = (part[:, hi_i] - part[:, lo_i]) / scale                  # (holes, pixels, cells, subs)
-        box = (part[:, -1] - part[:, 0]) / kappa
-        weight *= np.divide(length, box, out=np.zeros_like(box), where=(length > 0) & (box > 0))[:, None]
-        for c in range(n_cell):
-            out[:, c] += np.where((dc == c)[:, None], weight, 0.0).mean(axis=3)
-    return out.reshape(n_holes, n_cell * n_pix, n_v, 1)
+        choices += [before, before + start]
+        before = before + (start - strip_at_edge(j + 1, w0, w1))
+    return choices, before

@@ -94,12 +94,14 @@ def evaluate(P: LightFieldProjection, result: SolveResult, target: np.ndarray):
 
 
 def diffraction_comparison(source, target: np.ndarray, *, bias: float = 0.0, method: str = "fast",
-                           wave_result: SolveResult | None = None, progress: bool = False) -> dict:
+                           wave_result: SolveResult | None = None, operators: tuple | None = None,
+                           progress: bool = False) -> dict:
     """What the holes' diffraction costs a prefilter, and how much a wave-aware solve wins back.
 
-    Solves Eq. 7.4 with the geometric operator and with the wave operator (``wave_result``, if
-    given, is that solve), and judges both by the wave model (what the diffracting display shows),
-    on the wave model's judged cells (a subset of the geometric ones), against the scaled target:
+    Solves Eq. 7.4 with the geometric operator and with the wave operator (``operators``, if given,
+    are those two; ``wave_result``, if given, is the wave solve), and judges both by the wave model
+    (what the diffracting display shows), on the wave model's judged cells (a subset of the
+    geometric ones), against the scaled target:
 
     * ``psnr_db_geometric_self``: the geometric solve as its own (geometric) model predicts it;
     * ``psnr_db_geometric_judged_wave``: the same pattern seen through the diffracting holes;
@@ -113,7 +115,8 @@ def diffraction_comparison(source, target: np.ndarray, *, bias: float = 0.0, met
     """
     hardware = build_hardware(source)
     cfg = hardware.cfg
-    P_geo, P_wave = projection_for(hardware.with_optics("none")), projection_for(hardware.with_optics("wave"))
+    P_geo, P_wave = operators or (projection_for(hardware.with_optics("none")),
+                                  projection_for(hardware.with_optics("wave")))
     mask = judged_cells(P_wave)
     target = colour_target(cfg, target)
     geo = solve(P_geo, target, bias=bias, method=method, progress=progress)
@@ -193,6 +196,11 @@ def solve_method(source, target: np.ndarray, method: str = "fast", *, bias: floa
                               threshold=threshold, snr=snr, iterations=iterations, negative_light=negative_light)
     P = projection_for(hardware)
     judged_cells(P)                                   # refuse a display too small to judge, before solving
+    compared = cfg.optics.diffraction == "wave" and method in METHODS   # beside the geometric solve:
+    try:
+        P_geo = projection_for(hardware.with_optics("none")) if compared else None   # built (or refused) first
+    except VcsimError as refused:
+        raise VcsimError(f"the diffraction comparison's geometric operator: {refused}") from None
     target = colour_target(cfg, target)
     if method == "predistortion":
         from vcsim.solvers.predistortion import solve_predistortion
@@ -201,10 +209,9 @@ def solve_method(source, target: np.ndarray, method: str = "fast", *, bias: floa
         result = solve(P, target, bias=bias, method=method, progress=progress,
                        **({"backend": backend} if method == "fast" else {}))
     report, _ = evaluate(P, result, target)
-    if cfg.optics.diffraction == "wave" and method in METHODS:
+    if compared:
         report["diffraction"] = diffraction_comparison(hardware, target, bias=bias, method=method,
-                                                       wave_result=result,
-                                                       progress=progress)
+                                                       wave_result=result, operators=(P_geo, P), progress=progress)
     display = (f"light-field display: a {cfg.panel.width_px}x{cfg.panel.height_px} panel pattern behind the "
                f"pinhole mask ({cfg.mask.pixels_per_pinhole}x{cfg.mask.pixels_per_pinhole} views per pinhole)")
     return MethodOutcome(method, display, result.pattern, result.perceived,
