@@ -132,3 +132,15 @@ def test_film_and_hole_renders_of_a_measured_eye_match_its_operator(measured_ren
     on_axis = dataclasses.replace(cfg, eye=dataclasses.replace(cfg.eye, field=None,
                                                                zernike_um=tuple(build_hardware(cfg).eye.wavefront_um)))
     assert not _z(holes, mask=inside, expected=LightFieldProjection(on_axis).apply(_pattern())).passed
+
+
+def test_a_table_beside_the_axis_is_written_without_an_on_axis_wavefront():
+    """An eye 60 mm to the right of the display's centre: its table surrounds the display but not
+    the axis, which nothing but an on-axis summary needs -- the scene carries the table alone."""
+    from vcsim.render.scene import scene_xml
+    rows = [{"x_deg": x, "y_deg": y, "zernike_um": [0, 0, 0, 0, 0, 0, 0, c]}
+            for x, y, c in ((-25.0, -10.0, 0.1), (-2.0, -10.0, 0.2), (-25.0, 10.0, 0.3), (-2.0, 10.0, 0.15))]
+    cfg = _measured(load_config("ipod-touch4", ["eye.offset_x_mm=60"]), rows)
+    xml = scene_xml(cfg)
+    assert 'name="field_table"' in xml and 'name="zernike_um"' not in xml
+    assert LightFieldProjection(cfg).apply(np.ones((640, 960))).max() > 0.5

@@ -245,3 +245,17 @@ def test_scenes_name_their_plugin_and_keep_the_thin_lens_xml(renderer):
         xml = scene_xml(cfg)
         assert f'<sensor type="{plugin}">' in xml and "import vcsim.render" in xml.split("<scene")[0]
     assert '<sensor type="thinlens">' in scene_xml(BASE) and "plugin" not in scene_xml(BASE)
+
+
+@pytest.mark.parametrize("pose, refused", [("eye.fixation_mm=[0, 0]", False), ("eye.fixation_mm=[10, 0]", True),
+                                           ("eye.gaze_deg=[0, 0]", False), ("eye.gaze_deg=[0, 3]", True)])
+def test_the_eye_sensor_refuses_what_the_eye_says_is_turned(pose, refused):
+    """The schematic_eye sensor asks the eye's own gaze: fixating the axis point is not a turn."""
+    from vcsim.errors import VcsimError
+    from vcsim.render.scene import check_film_sensor
+    cfg = load_config("ipod-touch4", ["eye.model=schematic", pose])
+    if refused:
+        with pytest.raises(VcsimError, match="not a turned one"):
+            check_film_sensor(cfg)
+    else:
+        check_film_sensor(cfg)

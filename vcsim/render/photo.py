@@ -63,13 +63,13 @@ def film_to_perceived(cfg: DisplayConfig, film: Film, image: np.ndarray, scale: 
     return np.einsum("ir,rc...,jc->ij...", ay, image, ax, optimize=True) / scale
 
 
-def check_photograph(cfg: DisplayConfig, spp: int, passes: int, film_px_per_cell: int = 3) -> Film:
-    """Refuse (one line, before any work) too few samples and a film or launch beyond memory;
-    returns the film."""
+def check_photograph(source, spp: int, passes: int, film_px_per_cell: int = 3) -> Film:
+    """Refuse (one line, before any work) too few samples, an eye the sensors do not model and a
+    film or launch beyond memory; returns the film. ``source``: the hardware or its configuration."""
     if spp < passes:
         raise VcsimError(f"samples per pixel must be >= the number of passes ({passes}), got {spp}")
-    check_film_sensor(cfg)
-    film = film_for(cfg, film_px_per_cell)
+    check_film_sensor(source)
+    film = film_for(build_hardware(source).cfg, film_px_per_cell)
     memory.require(RAY_BYTES * film.width * film.height * (spp // passes),
                    f"a {film.width}x{film.height} photograph at {spp // passes} samples per pixel per pass")
     return film
@@ -102,7 +102,7 @@ def render_photograph(source, pattern: np.ndarray, *, spp: int = 64, seed: int =
     hardware = build_hardware(source)
     cfg = hardware.cfg
     check_pattern(cfg, pattern, passes)
-    film = check_photograph(cfg, spp, passes, film_px_per_cell)
+    film = check_photograph(hardware, spp, passes, film_px_per_cell)
     mi = use_variant(variant)
     scale = exposure(cfg, conventional)
     start = time.perf_counter()

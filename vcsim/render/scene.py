@@ -126,16 +126,12 @@ def film_for(cfg: DisplayConfig, film_px_per_cell: int = 3) -> Film:
     return Film(width, height, q, eye.offset_x_mm, eye.offset_y_mm, fov)
 
 
-def turned(cfg: DisplayConfig) -> bool:
-    """Whether the configuration turns its (schematic) eye: a gaze or a fixation point off the axis."""
-    e = cfg.eye
-    return any(v != 0 for v in (e.gaze_deg or ())) or e.fixation_mm is not None
-
-
-def check_film_sensor(cfg: DisplayConfig) -> None:
+def check_film_sensor(source) -> None:
     """Refuse (one line) a photograph through the eye sensors of an eye they do not model: the
-    ``schematic_eye`` sensor renders an eye looking straight at the display."""
-    if cfg.eye.model == "schematic" and turned(cfg):
+    ``schematic_eye`` sensor renders an eye looking straight at the display (its :class:`Gaze`
+    not turned). ``source``: the :class:`~vcsim.hardware.Hardware` or its configuration."""
+    hardware = build_hardware(source)
+    if hardware.cfg.eye.model == "schematic" and hardware.eye.gaze.turned:
         raise VcsimError("the schematic_eye sensor renders an eye looking straight at the display, not a turned "
                          "one (eye.gaze_deg, eye.fixation_mm): render it by hole sampling (--estimator holes)")
 
@@ -357,12 +353,14 @@ def sensor_xml(source, film: Film, eye_key: str | None = None) -> str:
     plugin = sensor_plugin(cfg)
     handed = "" if eye_key is None else f'        <string name="eye_key" value="{eye_key}"/>\n'
     if eye.model == "zernike":
-        coeffs = ", ".join(_num(c) for c in model.wavefront_um)
         table = model.field_table
-        measured = "" if table is None else (
-            f'        <string name="field_table" value={quoteattr(json.dumps(model.plate_rows()))}/>\n')
-        wavefront = (f"the OSA wavefront [{coeffs}] um" if table is None else
-                     f"the OSA wavefront measured at {len(table.rows())} field points (on the axis [{coeffs}] um)")
+        if table is None:
+            coeffs = ", ".join(_num(c) for c in model.wavefront_um)
+            wavefront = f"the OSA wavefront [{coeffs}] um"
+            given = f'        <string name="zernike_um" value="{coeffs}"/>\n'
+        else:                            # a measured table (its points need not surround the axis)
+            wavefront = f"the OSA wavefront measured at {len(table.rows())} field points"
+            given = f'        <string name="field_table" value={quoteattr(json.dumps(model.plate_rows()))}/>\n'
         return (f'    <!-- eye: Zernike, thin lens focused at {model.base_focus_mm:.6g} mm plus {wavefront}, '
                 f'pupil {eye.pupil_mm} mm at {eye.distance_mm} mm; {where}.\n'
                 f'         vcsim Python plugin: load after `import vcsim.render` (not with `mitsuba` alone) -->\n'
@@ -370,7 +368,7 @@ def sensor_xml(source, film: Film, eye_key: str | None = None) -> str:
                 f'        <float name="aperture_radius" value="{_num(eye.pupil_mm / 2)}"/>\n'
                 f'        <float name="focus_distance" value="{_num(model.base_focus_mm)}"/>\n'
                 f'        <float name="distance" value="{_num(eye.distance_mm)}"/>\n'
-                f'        <string name="zernike_um" value="{coeffs}"/>\n' + measured +
+                + given +
                 f'        <float name="fov" value="{_num(film.fov_x_deg)}"/>\n'
                 f'        <float name="far_clip" value="{far}"/>\n'
                 + handed + _lookat(eye) + _film_xml(film))

@@ -280,7 +280,8 @@ ZERNIKE_DOC = """Zernike eye (:monosp:`zernike_eye`)
  * - field_table
    - |string|
    - Optional: the wavefront measured across the field, JSON rows ``{"x_deg", "y_deg",
-     "zernike_um"}`` (:mod:`vcsim.eyes.field_table`); ``zernike_um`` is then its value on the axis.
+     "zernike_um"}`` (:mod:`vcsim.eyes.field_table`), in place of ``zernike_um`` (vcsim writes one
+     or the other; a table's points need not surround the axis).
  * - fov
    - |float|
    - Horizontal field of view (degrees) of the film, as ``thinlens`` with ``fov_axis = x``.
