@@ -21,11 +21,14 @@ import weakref
 import numpy as np
 
 from vcsim.errors import VcsimError
+from vcsim.projection.assembly import parallel_map
 from vcsim.util import memory
 
 BACKENDS = ("numpy", "llvm", "cuda")
 SLICE = 32                      # rows per SELL slice: a CUDA warp, four AVX2 packets
 WINDOW = 1024                   # rows sorted by length within windows of this many
+CHUNK = 2**18                   # NumPy iterations' element-wise work: contiguous chunks of at least this many
+CHUNKS = 8                      # values, at most this many, on the thread pool (as many whatever the threads)
 
 
 def backend_problem(name: str) -> str | None:
@@ -93,7 +96,12 @@ def _module(backend: str):
 
 
 class NumpyArrays:
-    """The fast solve on NumPy arrays and the operator's own (SciPy, threaded) products."""
+    """The fast solve on NumPy arrays and the operator's own (SciPy, threaded) products.
+
+    :meth:`step` and :meth:`extrapolate` run in place, in contiguous chunks on the thread pool (one
+    pass per operation, no temporaries: at 4K they took 47 ms an iteration as whole-array NumPy
+    expressions, a third of it): the same operations in the same order, so the same bits.
+    """
 
     def __init__(self, P):
         self.apply, self.adjoint = P.apply, P.adjoint
@@ -105,8 +113,34 @@ class NumpyArrays:
     get = settled = put
 
     @staticmethod
-    def clip01(array: np.ndarray) -> np.ndarray:
-        return np.clip(array, 0.0, 1.0)
+    def _chunks(*arrays: np.ndarray) -> list[tuple[np.ndarray, ...]]:
+        flat = [a.reshape(-1) for a in arrays]
+        count = max(1, min(CHUNKS, flat[0].size // CHUNK))
+        cuts = np.linspace(0, flat[0].size, count + 1).astype(int)
+        return [tuple(a[lo:hi] for a in flat) for lo, hi in zip(cuts[:-1], cuts[1:])]
+
+    def step(self, y: np.ndarray, x: np.ndarray, gradient: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, float]:
+        """``x_new = clip01(y - step * gradient)`` (written over ``gradient``) and the restart test
+        ``(y - x_new) . (x_new - x)``, summed in float64 chunk by chunk in a fixed order."""
+        def part(chunk):
+            yc, xc, gc, sc = chunk
+            np.multiply(gc, sc, out=gc)
+            np.subtract(yc, gc, out=gc)
+            np.clip(gc, 0.0, 1.0, out=gc)
+            moved, uphill = gc - xc, yc - gc
+            np.multiply(uphill, moved, out=uphill)
+            return float(np.sum(uphill, dtype=np.float64))
+        return gradient, sum(parallel_map(part, self._chunks(y, x, gradient, step)))
+
+    def extrapolate(self, x_new: np.ndarray, x: np.ndarray, factor: float) -> np.ndarray:
+        """``x_new + factor * (x_new - x)``, written over ``x`` (the iterate it replaces)."""
+        def part(chunk):
+            nc, xc = chunk
+            np.subtract(nc, xc, out=xc)
+            np.multiply(xc, factor, out=xc)
+            np.add(nc, xc, out=xc)
+        parallel_map(part, self._chunks(x_new, x))
+        return x
 
     @staticmethod
     def mean_square(array: np.ndarray) -> float:
@@ -218,8 +252,12 @@ class DrJitArrays:
     def adjoint(self, perceived):
         return self.backward.times(perceived, self.channels)
 
-    def clip01(self, array):
-        return self.settled(self.dr.clip(array, 0.0, 1.0))
+    def step(self, y, x, gradient, step) -> tuple[object, float]:
+        x_new = self.settled(self.dr.clip(y - step * gradient, 0.0, 1.0))
+        return x_new, self.dot(y - x_new, x_new - x)
+
+    def extrapolate(self, x_new, x, factor: float):
+        return self.settled(x_new + factor * (x_new - x))
 
     def mean_square(self, array) -> float:
         wide = self.m.Float64(array)

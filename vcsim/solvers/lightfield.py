@@ -107,8 +107,9 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
     x = _start(P, goal).astype(dtype)
     row_max = float(P.apply(np.ones(P.pattern_shape, dtype=dtype)).max())  # max P 1 >= lambda_max
     step = np.where(weight > 0, 1.0 / (2.0 * row_max * np.maximum(weight, 1e-30)), 0.0).astype(dtype)
+    step = 2 * step                   # the gradient of the squared residual is 2 P^T r: 2 s g = s (2 g), bit for bit
     if x.ndim == 3:
-        step = np.broadcast_to(step[..., None], x.shape)
+        step = np.ascontiguousarray(np.broadcast_to(step[..., None], x.shape))
     arrays = arrays_for(P, backend, 1 if x.ndim == 2 else x.shape[2])
     x, step, target = arrays.put(x), arrays.put(step), arrays.put(target)
     y, t = x, 1.0
@@ -118,14 +119,13 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
         # ---- preconditioned gradient step at the extrapolated point, clipped to the box ----
         residual = arrays.apply(y) - target
         history.append(arrays.mean_square(residual))
-        x_new = arrays.clip01(y - step * (2 * arrays.adjoint(residual)))
+        x_new, uphill = arrays.step(y, x, arrays.adjoint(residual), step)
         # ---- restart when momentum points uphill, else Nesterov extrapolation ----
-        moved = x_new - x
-        if arrays.dot(y - x_new, moved) > 0:
+        if uphill > 0:
             t, y = 1.0, x_new
         else:
             t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
-            y = arrays.settled(x_new + ((t - 1.0) / t_new) * moved)
+            y = arrays.extrapolate(x_new, x, (t - 1.0) / t_new)
             t = t_new
         x = x_new
         bar.update(1)
