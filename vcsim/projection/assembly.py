@@ -200,14 +200,14 @@ class KroneckerTerms:
     """
 
     def __init__(self, tx: AxisTable, ty: AxisTable, ay: np.ndarray, ax: np.ndarray, cfg: DisplayConfig,
-                 dtype, discarded: float = 0.0, row_scale: np.ndarray | None = None):
+                 dtype, discarded: float = 0.0, row_scale: np.ndarray | None = None, pairs: tuple | None = None):
         h, w = cfg.lightfield_height, cfg.lightfield_width
         self.cfg = cfg
         self.shape_y, self.shape_x = (h, cfg.panel.height_px), (w, cfg.panel.width_px)
         self.terms = ay.shape[1]
         self.discarded = discarded                   # relative Frobenius norm of what was left out
         self.row_scale = None if row_scale is None else row_scale.astype(dtype)[..., None]   # (h, w, 1)
-        self.pairs = None                            # (x table, y table, ay, ax) for explicit(), or None
+        self.pairs = pairs                           # (x table, y table, ay, ax) for explicit(), or None
         self.ay = self._stack(ay, ty, self.shape_y, dtype)                     # (R h, H_px)
         self.ax = self._stack(ax, tx, self.shape_x, dtype)                     # (R w, W_px)
         self.nnz_bound = kronecker_nnz_bound(self.ay.indptr, self.ax.indptr, h, w)
@@ -262,11 +262,10 @@ class KroneckerTerms:
         kept = by_cell(ty, ay, h) @ by_cell(tx, ax, w).T
         seen = np.abs(kept) > 1e-9 * max(float(np.abs(kept).max()), 1e-300)
         row_scale = np.divide(exact, kept, out=np.ones_like(kept), where=seen)
-        terms = cls(tx, ty, ay, ax, cfg, dtype, float(left_out[rank]), row_scale)
         # its explicit matrix gathered per cell from ay ax^T (every term reaches every pair: a sum of
         # Kronecker products would hold each entry once per term); the tables' indices, not lengths
-        terms.pairs = tuple(AxisTable(None, t.cell, t.pixel, t.valid) for t in (tx, ty)) + (ay, ax)
-        return terms
+        pairs = tuple(AxisTable(None, t.cell, t.pixel, t.valid) for t in (tx, ty)) + (ay, ax)
+        return cls(tx, ty, ay, ax, cfg, dtype, float(left_out[rank]), row_scale, pairs)
 
     def _stack(self, values: np.ndarray, table: AxisTable, shape: tuple[int, int], dtype) -> sp.csr_matrix:
         """The R 1-D operators stacked: row ``r * cells + cell``, column the pixel, duplicates summed."""
