@@ -62,11 +62,24 @@ def test_the_default_backend_is_cuda_with_a_gpu_else_numpy():
     assert pick_backend(None) == ("cuda" if backend_problem("cuda") is None else "numpy")
 
 
-def test_stacked_viewers_are_refused_on_drjit(backend):
+def test_stacked_viewers_solve_on_drjit_like_numpy(backend):
+    """Several viewers' stacked operator: the products and the pattern like NumPy's (bit for bit on
+    the CPU: P^T y summed over the viewers in their order on both)."""
     cfg = load_config("ipod-touch4").cropped(SMALL)
     stacked = StackedProjection([LightFieldProjection(c) for c in offset_configs(cfg, [-5.0, 5.0])])
-    with pytest.raises(VcsimError, match="several viewers' stacked operators use --backend numpy"):
-        arrays_for(stacked, backend, 1)
+    arrays = arrays_for(stacked, backend, 1)
+    rng = np.random.default_rng(4)
+    pattern = rng.random(stacked.pattern_shape).astype(np.float32)
+    perceived = rng.random(stacked.perceived_shape).astype(np.float32)
+    tolerance = 0.0 if backend == "llvm" else 1e-6
+    np.testing.assert_allclose(arrays.get(arrays.apply(arrays.put(pattern))), stacked.apply(pattern), rtol=tolerance)
+    np.testing.assert_allclose(arrays.get(arrays.adjoint(arrays.put(perceived))), stacked.adjoint(perceived),
+                               rtol=tolerance)
+    h, w = stacked.block_shape
+    goal = np.concatenate([scaled_target(make_target("camera", w, h), 0.0)] * 2)
+    reference, ours = solve_fast(stacked, goal, backend="numpy"), solve_fast(stacked, goal, backend=backend)
+    assert ours.iterations == reference.iterations > 10
+    assert np.abs(ours.pattern - reference.pattern).max() <= (0.0 if backend == "llvm" else 1e-5)
 
 
 def test_a_backend_that_cannot_run_names_what_to_install(monkeypatch):

@@ -74,6 +74,12 @@ class StackedProjection:
             out += P.column_sums()
         return out
 
+    @property
+    def matrix(self) -> sp.csr_matrix:
+        """The configurations' explicit matrices stacked, in their own float type (rows like the
+        perceived image: block by block): what the Dr.Jit backends hold."""
+        return sp.vstack([P.matrix for P in self.projections], format="csr")
+
     def sparse(self) -> sp.csr_matrix:
         """The explicit stacked float64 matrix (for L-BFGS-B and small checks)."""
         return sp.vstack([P.sparse() for P in self.projections], format="csr")

@@ -212,7 +212,8 @@ class SlicedMatrix:
 
 
 class DrJitArrays:
-    """The fast solve on Dr.Jit arrays (``llvm`` or ``cuda``): P and P^T as :class:`SlicedMatrix`.
+    """The fast solve on Dr.Jit arrays (``llvm`` or ``cuda``): P and P^T as :class:`SlicedMatrix`
+    (P^T per viewer of a stacked operator).
 
     Arrays are flat float32 (pixels row-major, channels fastest); :meth:`settled` evaluates an
     iterate so that each iteration's kernels start from stored values.
@@ -226,13 +227,13 @@ class DrJitArrays:
         self.forward, self.backward = matrices
 
     @staticmethod
-    def matrices(P, backend: str) -> tuple[SlicedMatrix, SlicedMatrix]:
-        """P and P^T of a single display's projection as :class:`SlicedMatrix` on ``backend``."""
-        if not hasattr(P, "matrix"):
-            raise VcsimError(f"--backend {backend} solves one display's projection; several viewers' stacked "
-                             "operators use --backend numpy")
-        matrix = P.matrix
-        return SlicedMatrix(matrix, _module(backend)), SlicedMatrix(matrix.T.tocsr(), _module(backend))
+    def matrices(P, backend: str) -> tuple[SlicedMatrix, list[SlicedMatrix]]:
+        """P, and P^T per viewer, as :class:`SlicedMatrix` on ``backend``: one display's projection has
+        one; several viewers' stacked (:class:`~vcsim.projection.StackedProjection`) each viewer's,
+        their products summed in the viewers' order, as NumPy sums them (the same bits)."""
+        module = _module(backend)
+        viewers = getattr(P, "projections", [P])
+        return SlicedMatrix(P.matrix, module), [SlicedMatrix(v.matrix.T.tocsr(), module) for v in viewers]
 
     def put(self, array: np.ndarray):
         return self.m.Float(np.ascontiguousarray(array, dtype=np.float32).ravel())
@@ -250,7 +251,14 @@ class DrJitArrays:
         return self.forward.times(pattern, self.channels)
 
     def adjoint(self, perceived):
-        return self.backward.times(perceived, self.channels)
+        size = self.backward[0].n_cols * self.channels                  # one viewer's perceived values
+        total = None
+        for k, matrix in enumerate(self.backward):
+            block = perceived if len(self.backward) == 1 else \
+                self.dr.gather(self.m.Float, perceived, self.dr.arange(self.m.UInt32, k * size, (k + 1) * size))
+            part = matrix.times(block, self.channels)
+            total = part if total is None else total + part
+        return total
 
     def step(self, y, x, gradient, step) -> tuple[object, float]:
         x_new = self.settled(self.dr.clip(y - step * gradient, 0.0, 1.0))
