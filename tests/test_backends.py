@@ -94,3 +94,29 @@ def test_a_backend_that_cannot_run_names_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "drjit", None)              # Dr.Jit not installed at all
     assert backend_problem("llvm") == "backend llvm needs Dr.Jit: pip install drjit (or mitsuba, which brings it)"
     assert pick_backend(None) == "numpy"
+
+
+@pytest.mark.parametrize("eye", ["thin-lens", "zernike coma"])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_the_wave_models_kronecker_terms_run_on_drjit_like_numpy(eye, channels, backend):
+    """The wave model's operator (Kronecker terms: exact for the thin lens, truncated for coma) runs
+    its 1-D products on Dr.Jit in NumPy's order: products and pattern to the bit on the CPU."""
+    overrides = ["optics.diffraction=wave"] + ([] if eye == "thin-lens" else
+                                               ["eye.model=zernike", "eye.zernike_um=[0,0,0,0,1.0,0,0,0.6]"])
+    P = LightFieldProjection(load_config("ipod-touch4", overrides).cropped(SMALL, SMALL - 4))
+    assert P.kronecker_terms is not None
+    rng = np.random.default_rng(5)
+    shape = () if channels == 1 else (channels,)
+    pattern = rng.random(P.pattern_shape + shape).astype(np.float32)
+    perceived = rng.random(P.perceived_shape + shape).astype(np.float32)
+    arrays = arrays_for(P, backend, channels)
+    tolerance = 0.0 if backend == "llvm" else 1e-6
+    for ours, numpys in ((arrays.apply(arrays.put(pattern)), P.apply(pattern)),
+                         (arrays.adjoint(arrays.put(perceived)), P.adjoint(perceived))):
+        np.testing.assert_allclose(arrays.get(ours), numpys, rtol=tolerance, atol=0)
+    if channels == 1:
+        h, w = P.perceived_shape
+        goal = scaled_target(make_target("camera", w, h), 0.0)
+        reference, ours = solve_fast(P, goal, backend="numpy"), solve_fast(P, goal, backend=backend)
+        assert ours.iterations == reference.iterations > 10
+        assert np.abs(ours.pattern - reference.pattern).max() <= (0.0 if backend == "llvm" else 1e-5)

@@ -186,6 +186,12 @@ class LightFieldProjection:
         return self._matrix
 
     @property
+    def kronecker_terms(self):
+        """The wave model's :class:`KroneckerTerms` (what ``apply`` and ``adjoint`` run), or None: an
+        explicit matrix."""
+        return self._terms
+
+    @property
     def stored_values(self) -> int:
         """Values the operator holds: the matrix's non-zeros, or its Kronecker factors' (wave model)."""
         if self._terms is not None:

@@ -1,7 +1,8 @@
 """Where the fast solve's iterations run (``vcsim solve --backend``): NumPy/SciPy on the CPU
 (``numpy``), or Dr.Jit arrays on the CPU (``llvm``) or an NVIDIA GPU (``cuda``).
 
-The Dr.Jit backends hold the operator's explicit matrix P and its transpose in sliced ELLPACK
+The Dr.Jit backends hold the operator's explicit matrix P and its transpose (or, for the wave
+model, each of its Kronecker terms' 1-D factors: :class:`KroneckerOperator`) in sliced ELLPACK
 form (SELL-C, Kreutzer et al. 2014: rows in slices of 32, each slice padded to its longest row
 and stored column-major, so the 32 lanes of a slice read consecutive values) and apply both as
 one kernel each, one lane per row and channel, summing each row's entries in the CSR matrix's
@@ -70,7 +71,7 @@ def backend_for(method: str, name: str | None) -> str:
     return "numpy"
 
 
-_RESIDENT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()   # operator -> {backend: (P, P^T)}
+_RESIDENT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()   # operator -> {backend: its Dr.Jit form}
 
 
 def arrays_for(P, backend: str | None, channels: int):
@@ -84,7 +85,7 @@ def arrays_for(P, backend: str | None, channels: int):
         return NumpyArrays(P)
     held = _RESIDENT.setdefault(P, {})
     if backend not in held:
-        held[backend] = DrJitArrays.matrices(P, backend)
+        held[backend] = DrJitArrays.operator_of(P, backend)
     return DrJitArrays(P, backend, channels, held[backend])
 
 
@@ -211,35 +212,103 @@ class SlicedMatrix:
         return dr.gather(m.Float, total, dr.gather(m.UInt32, self.lane, row // channels) * channels + row % channels)
 
 
+class SlicedOperator:
+    """An explicit operator on a Dr.Jit backend: P, and P^T per viewer, as :class:`SlicedMatrix` (one
+    display's projection has one P^T; several viewers' stacked, :class:`~vcsim.projection.StackedProjection`,
+    each viewer's, their products summed in the viewers' order as NumPy sums them: the same bits)."""
+
+    def __init__(self, P, module):
+        self.m = module
+        self.forward = SlicedMatrix(P.matrix, module)
+        self.backward = [SlicedMatrix(v.matrix.T.tocsr(), module) for v in getattr(P, "projections", [P])]
+
+    def apply(self, pattern, channels: int):
+        return self.forward.times(pattern, channels)
+
+    def adjoint(self, perceived, channels: int):
+        import drjit as dr
+        size = self.backward[0].n_cols * channels                        # one viewer's perceived values
+        total = None
+        for k, matrix in enumerate(self.backward):
+            block = perceived if len(self.backward) == 1 else \
+                dr.gather(self.m.Float, perceived, dr.arange(self.m.UInt32, k * size, (k + 1) * size))
+            part = matrix.times(block, channels)
+            total = part if total is None else total + part
+        return total
+
+
+class KroneckerOperator:
+    """The wave model's Kronecker terms (:class:`~vcsim.projection.assembly.KroneckerTerms`) on a
+    Dr.Jit backend: NumPy's 1-D products, each a :class:`SlicedMatrix` (a row of L, or of its
+    transpose, is one product's channels), its transposes as gathers and its sums in its order."""
+
+    def __init__(self, terms, module):
+        import scipy.sparse as sp
+        self.m, self.terms = module, terms
+        self.ay = [SlicedMatrix(a, module) for a in terms._ay]
+        self.ax = [SlicedMatrix(a, module) for a in terms._ax]
+        self.ax_t = [SlicedMatrix(a, module) for a in terms._ax_t]
+        self.ay_t = SlicedMatrix(sp.hstack([a.T for a in terms._ay], format="csr"), module)
+        self.scale = None if terms.row_scale is None else module.Float(terms.row_scale.ravel())
+
+    def _swap(self, x, a: int, b: int, c: int):
+        """Flat (a, b, c) -> (b, a, c)."""
+        import drjit as dr
+        index = dr.arange(self.m.UInt32, a * b * c)
+        j, rest = index // (a * c), index % (a * c)
+        return dr.gather(self.m.Float, x, ((rest // c) * b + j) * c + rest % c)
+
+    def _scaled(self, x, channels: int):
+        import drjit as dr
+        return x if self.scale is None else \
+            x * dr.gather(self.m.Float, self.scale, dr.arange(self.m.UInt32, dr.width(x)) // channels)
+
+    def apply(self, pattern, channels: int):
+        (h, _), (w, n_x) = self.terms.shape_y, self.terms.shape_x
+        total = None
+        for ay, ax in zip(self.ay, self.ax):                                  # (Ax_r (Ay_r L)^T)^T
+            part = ax.times(self._swap(ay.times(pattern, n_x * channels), h, n_x, channels), h * channels)
+            total = part if total is None else total + part
+        return self._scaled(self._swap(total, w, h, channels), channels)
+
+    def adjoint(self, perceived, channels: int):
+        import drjit as dr
+        (h, _), (w, n_x) = self.terms.shape_y, self.terms.shape_x
+        columns = self._swap(self._scaled(perceived, channels), h, w, channels)          # Y^T
+        size = h * n_x * channels
+        stacked = dr.zeros(self.m.Float, self.terms.terms * size)
+        for r, ax_t in enumerate(self.ax_t):                                             # Y Ax_r
+            dr.scatter(stacked, self._swap(ax_t.times(columns, h * channels), n_x, h, channels),
+                       dr.arange(self.m.UInt32, r * size, (r + 1) * size))
+        return self.ay_t.times(stacked, n_x * channels)
+
+
 class DrJitArrays:
-    """The fast solve on Dr.Jit arrays (``llvm`` or ``cuda``): P and P^T as :class:`SlicedMatrix`
-    (P^T per viewer of a stacked operator).
+    """The fast solve on Dr.Jit arrays (``llvm`` or ``cuda``): the operator as :class:`SlicedOperator`
+    or, for the wave model, :class:`KroneckerOperator`.
 
     Arrays are flat float32 (pixels row-major, channels fastest); :meth:`settled` evaluates an
     iterate so that each iteration's kernels start from stored values.
     """
 
-    def __init__(self, P, backend: str, channels: int, matrices: tuple[SlicedMatrix, SlicedMatrix]):
+    def __init__(self, P, backend: str, channels: int, operator):
         import drjit as dr
         self.dr, self.channels = dr, channels
         self.m = _module(backend)
         self.pattern_shape, self.perceived_shape = P.pattern_shape, P.perceived_shape
-        self.forward, self.backward = matrices
+        self.operator = operator
 
     @staticmethod
-    def matrices(P, backend: str) -> tuple[SlicedMatrix, list[SlicedMatrix]]:
-        """P, and P^T per viewer, as :class:`SlicedMatrix` on ``backend``: one display's projection has
-        one; several viewers' stacked (:class:`~vcsim.projection.StackedProjection`) each viewer's,
-        their products summed in the viewers' order, as NumPy sums them (the same bits)."""
-        module = _module(backend)
-        viewers = getattr(P, "projections", [P])
-        return SlicedMatrix(P.matrix, module), [SlicedMatrix(v.matrix.T.tocsr(), module) for v in viewers]
+    def operator_of(P, backend: str):
+        """P on ``backend``: its Kronecker terms where it has them, else its explicit matrix."""
+        terms = getattr(P, "kronecker_terms", None)
+        return SlicedOperator(P, _module(backend)) if terms is None else KroneckerOperator(terms, _module(backend))
 
     def put(self, array: np.ndarray):
         return self.m.Float(np.ascontiguousarray(array, dtype=np.float32).ravel())
 
     def get(self, array) -> np.ndarray:
-        shape = self.pattern_shape if self.dr.width(array) == self.forward.n_cols * self.channels else \
+        shape = self.pattern_shape if self.dr.width(array) == np.prod(self.pattern_shape) * self.channels else \
             self.perceived_shape
         return array.numpy().reshape(shape + ((self.channels,) if self.channels > 1 else ()))
 
@@ -248,17 +317,10 @@ class DrJitArrays:
         return array
 
     def apply(self, pattern):
-        return self.forward.times(pattern, self.channels)
+        return self.operator.apply(pattern, self.channels)
 
     def adjoint(self, perceived):
-        size = self.backward[0].n_cols * self.channels                  # one viewer's perceived values
-        total = None
-        for k, matrix in enumerate(self.backward):
-            block = perceived if len(self.backward) == 1 else \
-                self.dr.gather(self.m.Float, perceived, self.dr.arange(self.m.UInt32, k * size, (k + 1) * size))
-            part = matrix.times(block, self.channels)
-            total = part if total is None else total + part
-        return total
+        return self.operator.adjoint(perceived, self.channels)
 
     def step(self, y, x, gradient, step) -> tuple[object, float]:
         x_new = self.settled(self.dr.clip(y - step * gradient, 0.0, 1.0))
