@@ -164,6 +164,13 @@ def test_a_coupling_eye_keeps_the_contract_within_its_tolerance(monkeypatch):
     assert miss[1e-5][1] < miss[1e-3][1] / 10 and miss[1e-8][1] < miss[1e-5][1] / 10
 
 
+@pytest.mark.parametrize("tolerance", [-1e-4, float("nan")])
+def test_a_coupling_tolerance_below_zero_is_refused(tolerance):
+    cfg = load_config("ipod-touch4", CROP + ['eye.model="zernike"', "eye.zernike_um=[0,0,0,0,0,0,0,0.4]"])
+    with pytest.raises(VcsimError, match="coupling_tolerance must be a number >= 0"):
+        LightFieldProjection(wave(cfg), Quadrature(coupling_tolerance=tolerance))
+
+
 def test_a_coupling_eye_tends_to_the_geometric_operator(monkeypatch):
     """lambda -> 0 for an eye coupling x and y (the eye refuses such a wavelength: shorten the wave's own)."""
     cfg = load_config("ipod-touch4", CROP + ['eye.model="zernike"', "eye.zernike_um=[0,0,0,0,0,0,0,0.4]"])

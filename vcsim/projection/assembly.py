@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from vcsim.config import DisplayConfig
+from vcsim.errors import VcsimError
 from vcsim.projection.quadrature import Quadrature
 from vcsim.projection.tables import AxisTable, block_weight
 from vcsim.util import memory
@@ -241,6 +242,8 @@ class KroneckerTerms:
         the small core ``C = Ly^1/2 Qy^T Wt Qx Lx^1/2``; the core's leading singular vectors give
         the terms. Exact as ``tolerance`` -> 0 (the core's rank: about 100 of 512 on the camera
         preset, whose weights need 12 terms for 3e-5)."""
+        if not tolerance >= 0:
+            raise VcsimError(f"Quadrature.coupling_tolerance must be a number >= 0 (got {tolerance})")
         fx = tx.length.reshape(tx.valid.size, -1).astype(np.float64, copy=False)
         fy = ty.length.reshape(ty.valid.size, -1).astype(np.float64, copy=False)
         root_y, inverse_y = _gram_root(fy)
