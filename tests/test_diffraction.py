@@ -220,3 +220,34 @@ def test_the_kronecker_non_zero_bound_does_not_overflow():
     terms = P._terms
     assert terms.nnz_bound == sum(terms.ay[r * 16:(r + 1) * 16].nnz * terms.ax[r * 20:(r + 1) * 20].nnz
                                   for r in range(terms.terms))
+
+
+def test_the_camera_presets_coupled_wave_operator_keeps_few_terms():
+    """The ipod-touch4-camera preset (a singlet: spherical aberration couples x and y weakly): its
+    truncated terms at 1e-4 / 1e-5 / 1e-6 against a 1e-9 truncation (within 1e-9 of the explicit
+    matrix), on a pattern prefiltered for the geometric eye and on a random one, as a share of what
+    diffraction changes (the figures of docs/diffraction.md)."""
+    from vcsim.images.targets import make_target
+    from vcsim.solvers.lightfield import solve_fast
+    cfg = load_config("ipod-touch4-camera", ["eye.field=on-axis", "optics.diffraction=wave"])
+    geometric = LightFieldProjection(cfg.replace("optics", diffraction="none"), dtype=np.float64)
+    h, w = geometric.perceived_shape
+    patterns = {"prefiltered": solve_fast(geometric, 0.1 + 0.8 * make_target("camera", w, h)).pattern,
+                "random": np.random.default_rng(7).random(geometric.pattern_shape)}
+    reference = LightFieldProjection(cfg, Quadrature(coupling_tolerance=1e-9), dtype=np.float64)
+    inside = reference.interior()
+    seen = {}
+    for tolerance in (1e-4, 1e-5, 1e-6):
+        P = LightFieldProjection(cfg, Quadrature(coupling_tolerance=tolerance), dtype=np.float64)
+        misses = []
+        for x in patterns.values():
+            exact = reference.apply(x)
+            misses.append(np.sqrt(np.mean((P.apply(x) - exact)[inside] ** 2)
+                                  / np.mean((exact - geometric.apply(x))[inside] ** 2)))
+        seen[tolerance] = (P.kronecker_terms.terms, *misses)
+    print(f"camera preset ({reference.kronecker_terms.terms} terms at 1e-9): terms and miss of the diffraction "
+          "effect (prefiltered, random) at 1e-4 / 1e-5 / 1e-6:",
+          " / ".join(f"{t} ({a:.2g}, {b:.2g})" for t, a, b in seen.values()))
+    terms = [seen[t][0] for t in (1e-4, 1e-5, 1e-6)]
+    assert terms == sorted(terms) and terms[0] <= 12 and terms[-1] < reference.kronecker_terms.terms
+    assert all(seen[t][1] < 10 * t and seen[t][2] < 10 * t for t in seen)
