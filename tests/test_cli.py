@@ -153,6 +153,7 @@ def test_bench_operator_prints_medians_and_ratios(capsys):
     assert code == 0
     assert row["stored"] == LightFieldProjection(load_config("ipod-touch4", SMALL[1::2])).matrix.nnz
     assert (row["optics"], wave["optics"]) == ("none", "wave") and "scipy_apply_s" not in wave
+    assert row["terms"] is None and wave["terms"] == 16            # a disk's 32 pupil rows pair up: exact
     assert wave["build_ratio"] == wave["build_s"] / row["build_s"] and wave["versus"] == "thin-lens, none"
 
 

@@ -26,8 +26,9 @@ def bench_operator(configs=("ipod-touch4", "tablet-300ppi"), overrides=(), repea
     Rows per config: geometric then wave (a schematic eye: on-axis geometric, traced, on-axis wave),
     {config, eye (the eye model, or the schematic eye's field model), optics, pinholes, stored
     (values held: the matrix's non-zeros; for the wave model's Kronecker terms their 1-D factors'
-    non-zeros), build_s, apply_s, adjoint_s, scipy_apply_s, scipy_adjoint_s, apply_speedup,
-    adjoint_speedup (not for the wave model: its explicit matrix is dense across each cell's blur),
+    non-zeros), terms (the wave model's Kronecker terms, else None), build_s, apply_s, adjoint_s,
+    scipy_apply_s, scipy_adjoint_s, apply_speedup, adjoint_speedup (not for the wave model: its
+    explicit matrix is dense across each cell's blur),
     versus (the row the ratios are to: the config's first), build_ratio, apply_ratio,
     adjoint_ratio}; one grey channel.
     """
@@ -82,6 +83,7 @@ def _operator_rows(name: str, group: list, repeats: int) -> list[dict]:
         row = {"config": name, "eye": cfg.eye.model if hw.field is None else hw.field,
                "optics": cfg.optics.diffraction, "pinholes": f"{cfg.lightfield_width}x{cfg.lightfield_height}",
                "stored": P.stored_values,
+               "terms": None if P.kronecker_terms is None else P.kronecker_terms.terms,
                **{key: statistics.median(times[key][k]) for key in ("build_s", "apply_s", "adjoint_s")}}
         if explicit[k]:
             row["scipy_apply_s"] = statistics.median(times["scipy_apply_s"][k])
@@ -95,9 +97,9 @@ def _operator_rows(name: str, group: list, repeats: int) -> list[dict]:
 def format_operator_table(rows: list[dict]) -> str:
     """The rows of :func:`bench_operator` as a text table (``-`` where SciPy was not timed)."""
     return "\n".join(text_table(rows, [
-        ("config", "config", "<19"), ("eye", "eye", "<10"), ("optics", "optics", ">7"), ("pinholes", "pinholes", ">9"),
-        ("stored", "stored", ">11"), ("build s", "build_s", ">9.3f"), ("apply s", "apply_s", ">9.4f"),
-        ("adjoint s", "adjoint_s", ">10.4f"), ("scipy64 apply", "scipy_apply_s", ">14.4f"),
-        ("scipy64 adj", "scipy_adjoint_s", ">12.4f"), ("x apply", "apply_speedup", ">8.1f"),
-        ("x adj", "adjoint_speedup", ">7.1f"), ("build/1st", "build_ratio", ">10.2f"),
-        ("apply/1st", "apply_ratio", ">10.2f")]))
+        ("config", "config", "<19"), ("eye", "eye", "<10"), ("optics", "optics", ">7"),
+        ("pinholes", "pinholes", ">9"), ("stored", "stored", ">11"), ("terms", "terms", ">6"),
+        ("build s", "build_s", ">9.3f"), ("apply s", "apply_s", ">9.4f"), ("adjoint s", "adjoint_s", ">10.4f"),
+        ("scipy64 apply", "scipy_apply_s", ">14.4f"), ("scipy64 adj", "scipy_adjoint_s", ">12.4f"),
+        ("x apply", "apply_speedup", ">8.1f"), ("x adj", "adjoint_speedup", ">7.1f"),
+        ("build/1st", "build_ratio", ">10.2f"), ("apply/1st", "apply_ratio", ">10.2f")]))
