@@ -144,3 +144,8 @@ def test_a_table_beside_the_axis_is_written_without_an_on_axis_wavefront():
     xml = scene_xml(cfg)
     assert 'name="field_table"' in xml and 'name="zernike_um"' not in xml
     assert LightFieldProjection(cfg).apply(np.ones((640, 960))).max() > 0.5
+    from vcsim.reports.eye import eye_summary, format_eye_summary
+    summary = eye_summary(cfg, field_deg=(-10.0, 0.0))                  # inside the table: its wavefront there
+    assert summary["focus_mm"] is None and "do not surround the eye's axis" in summary["note"]
+    assert summary["zernike_um"][7] == pytest.approx(ZernikeEye(6.0, 250.0, field=rows).zernike_at((-10.0, 0.0))[7])
+    assert "focus_mm         -" in format_eye_summary(summary, "beside")

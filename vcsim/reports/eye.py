@@ -46,18 +46,28 @@ def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None, field_de
         of the eye), refraction {M, J0, J45, sphere_d, cylinder_d, axis_deg} (dioptres;
         negative-cylinder form), zernike_um (OSA j = 0 ... 27, um, OSA signs: a myopic eye has
         c20 > 0), rms_hoa_um (orders n >= 3), and for the schematic eye how the solver models it.
+        The focus and power are the eye's on its axis: None (and a note) for a measured field table
+        whose points do not surround the axis, which vcsim does not extrapolate.
     """
     field_deg = check_field_deg(field_deg)
     eye = eye_model(cfg.eye, wavelength_nm)
-    described = eye.describe()
+    table = getattr(eye, "field_table", None)
+    beside = table is not None and table.outside_deg((0.0, 0.0)) > 1e-9
+    axis = ("focus_mm", "paraxial_focus_mm", "power_d")
+    described = {"model": eye.model, "wavelength_nm": eye.wavelength_nm, "pupil_mm": eye.pupil_mm,
+                 "distance_mm": eye.distance_mm, "accommodation_d": eye.accommodation_d,
+                 **dict.fromkeys(axis)} if beside else eye.describe()
     out = {key: described[key] for key in ("model", "wavelength_nm", "pupil_mm", "distance_mm",
-                                           "accommodation_d", "focus_mm", "paraxial_focus_mm", "power_d")}
+                                           "accommodation_d", *axis)}
     out["field_deg"] = list(field_deg)
     out["refraction"] = eye.refraction(field_deg)
     out["zernike_um"] = [float(v) for v in eye.zernike_at(field_deg, 28)]
     out["rms_hoa_um"] = zk.hoa_rms_um(out["zernike_um"])
     if cfg.eye.model == "schematic":
         out["note"] = FIELD_NOTES[cfg.eye.field or "traced"]
+    if beside:
+        out["note"] = ("the eye.field points do not surround the eye's axis: its on-axis focus and power are "
+                       "not known (vcsim does not extrapolate a measured wavefront)")
     return out
 
 
@@ -160,11 +170,13 @@ def format_eye_summary(summary: dict, name: str) -> str:
     accommodation = f"   (accommodation {acc:.4g} D)" if acc is not None else ""
     fx, fy = summary["field_deg"]
     where = "on the axis" if (fx, fy) == (0.0, 0.0) else f"at field ({fx:g}, {fy:g}) deg"
+    def on_axis(key: str) -> str:
+        return "-" if summary[key] is None else f"{summary[key]:.6g}"
     lines = [f"# {name}: {summary['model']} eye at {summary['wavelength_nm']:g} nm, {summary['pupil_mm']:g} mm "
              f"entrance pupil, display at {summary['distance_mm']:g} mm; the display point {where}",
-             f"focus_mm         {summary['focus_mm']:.6g}   (best: minimum RMS, no Zernike defocus){accommodation}",
-             f"paraxial_focus   {summary['paraxial_focus_mm']:.6g}   (where the pupil's centre focuses)",
-             f"power_d          {summary['power_d']:.6g}",
+             f"focus_mm         {on_axis('focus_mm')}   (best: minimum RMS, no Zernike defocus){accommodation}",
+             f"paraxial_focus   {on_axis('paraxial_focus_mm')}   (where the pupil's centre focuses)",
+             f"power_d          {on_axis('power_d')}",
              f"refraction       M {r['M']:+.3f} D, J0 {r['J0']:+.3f} D, J45 {r['J45']:+.3f} D = "
              f"{r['sphere_d']:+.2f} / {r['cylinder_d']:+.2f} x {r['axis_deg']:.0f}",
              f"rms_hoa_um       {summary['rms_hoa_um']:.4g}",
