@@ -116,13 +116,29 @@ def wave_overlaps(shift, land0, land1, slope, gap: float, index: float, hole_x, 
                                        (right, s / 2 - at, dc_left + 1, cut <= -s / 2)):
         weight = np.where(all_here[:, None], seen_whole, 0.0)             # (holes, pixels, blocks, cells, subs)
         weight[hole, :, block, cell, sub] = _per_pixel(part, length, at_scale, lo_i, hi_i)
-        first = dc.min(axis=3)                                             # a pupil cell's samples: 1-2 cells
-        for c in range(int((dc.max(axis=3) - first).max()) + 1):
-            target = first + c                                             # cells outside the box: dropped
-            kept = (dc == target[..., None]) & ((target >= 0) & (target < n_cell))[..., None]
-            seen = np.where(kept[:, None], weight, 0.0).mean(axis=4)
-            out[slots[0], np.clip(target, 0, n_cell - 1), :, slots[1], slots[2]] += seen.transpose(0, 2, 3, 1)
+        _add_by_cell(out, weight, dc, slots)
     return out.reshape(n_holes, n_cell * n_pix, blocks * n_u, 1)
+
+
+def _add_by_cell(out: np.ndarray, weight: np.ndarray, dc: np.ndarray, slots) -> None:
+    """Add each pupil cell's sub-sample mean of ``weight`` (holes, pixels, blocks, cells, subs) to
+    ``out`` (holes, box cells, pixels, blocks, cells) at the box cell ``dc`` of each sub-sample (cells
+    outside the box dropped). Most pupil cells' sub-samples are seen in one cell: their plain mean;
+    the few whose sub-samples straddle two, each cell's share on those alone."""
+    n_cell = out.shape[1]
+    first, last = dc.min(axis=3), dc.max(axis=3)                           # (holes, blocks, cells)
+    inside = lambda c: (c >= 0) & (c < n_cell)  # noqa: E731
+    one = (first == last) & inside(first)
+    out[slots[0], np.clip(first, 0, n_cell - 1), :, slots[1], slots[2]] += \
+        np.where(one[:, None], weight.mean(axis=4), 0.0).transpose(0, 2, 3, 1)
+    h, b, u = np.nonzero(first != last)
+    if h.size == 0:
+        return
+    straddling, cells = weight[h, :, b, u, :], dc[h, b, u, :]              # (m, pixels, subs), (m, subs)
+    for c in range(int((last - first).max()) + 1):
+        target = first[h, b, u] + c
+        kept = (cells == target[:, None]) & inside(target)[:, None]
+        out[h, np.clip(target, 0, n_cell - 1), :, b, u] += np.where(kept[:, None, :], straddling, 0.0).mean(axis=2)
 
 
 def _per_pixel(part: np.ndarray, length, kappa: np.ndarray, lo_i: slice, hi_i: slice) -> np.ndarray:
