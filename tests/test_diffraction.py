@@ -144,7 +144,8 @@ def test_a_coupling_eye_keeps_the_contract_within_its_tolerance(monkeypatch):
     of what diffraction changes; a tighter tolerance takes more terms and comes closer."""
     cfg = load_config("ipod-touch4", CROP + ['eye.model="zernike"', "eye.zernike_um=[0,0,0,0,0,0,0,0.4]"])
     P, explicit = _coupled_wave(cfg, monkeypatch)
-    assert P._matrix is None and 2 <= P._terms.terms < 512 and P._terms.discarded <= Quadrature().coupling_tolerance
+    terms = P.kronecker_terms
+    assert terms is not None and 2 <= terms.terms < 512 and terms.discarded <= Quadrature().coupling_tolerance
     np.testing.assert_allclose(P.apply(np.ones(P.pattern_shape))[P.interior()], 1.0, atol=1e-12)
     rng = np.random.default_rng(5)
     x, y = rng.random(P.pattern_shape), rng.random(P.perceived_shape)
@@ -157,7 +158,7 @@ def test_a_coupling_eye_keeps_the_contract_within_its_tolerance(monkeypatch):
     miss = {}
     for tolerance in (1e-3, 1e-5, 1e-8):
         Q, _ = _coupled_wave(cfg, monkeypatch, Quadrature(coupling_tolerance=tolerance))
-        miss[tolerance] = (Q._terms.terms, np.sqrt(np.mean((Q.apply(x) - exact)[inside] ** 2)) / effect)
+        miss[tolerance] = (Q.kronecker_terms.terms, np.sqrt(np.mean((Q.apply(x) - exact)[inside] ** 2)) / effect)
     print("terms and RMS miss (of the diffraction effect) at tolerance 1e-3 / 1e-5 / 1e-8:", miss)
     assert miss[1e-3][0] < miss[1e-5][0] < miss[1e-8][0]
     assert miss[1e-3][1] < 1e-2 and miss[1e-5][1] < 1e-3 and miss[1e-8][1] < 1e-6
@@ -217,7 +218,7 @@ def test_the_kronecker_non_zero_bound_does_not_overflow():
     assert assembly.kronecker_nnz_bound(ay, ax, h, w) == 2 * per_term**2 > 2**31
     P = LightFieldProjection(load_config("ipod-touch4", ["panel.width_px=100", "panel.height_px=80",
                                                          "optics.diffraction=wave"]))
-    terms = P._terms
+    terms = P.kronecker_terms
     assert terms.nnz_bound == sum(terms.ay[r * 16:(r + 1) * 16].nnz * terms.ax[r * 20:(r + 1) * 20].nnz
                                   for r in range(terms.terms))
 

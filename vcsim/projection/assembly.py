@@ -212,10 +212,11 @@ class KroneckerTerms:
         self.ay = self._stack(ay, ty, self.shape_y, dtype)                     # (R h, H_px)
         self.ax = self._stack(ax, tx, self.shape_x, dtype)                     # (R w, W_px)
         self.nnz_bound = kronecker_nnz_bound(self.ay.indptr, self.ax.indptr, h, w)
-        self._ay = [self.ay[r * h:(r + 1) * h] for r in range(self.terms)]
-        self._ax = [self.ax[r * w:(r + 1) * w] for r in range(self.terms)]
-        self._ax_t = [a.T.tocsr() for a in self._ax]
-        self._ay_t = row_blocks(sp.hstack([a.T for a in self._ay], format="csr"))   # [Ay_1^T ... Ay_R^T]
+        self.ay_terms = [self.ay[r * h:(r + 1) * h] for r in range(self.terms)]   # Ay_r, (h, H_px)
+        self.ax_terms = [self.ax[r * w:(r + 1) * w] for r in range(self.terms)]   # Ax_r, (w, W_px)
+        self.ax_terms_t = [a.T.tocsr() for a in self.ax_terms]
+        self.ay_t = sp.hstack([a.T for a in self.ay_terms], format="csr")          # [Ay_1^T ... Ay_R^T]
+        self._ay_t = row_blocks(self.ay_t)
 
     @classmethod
     def separable(cls, tx: AxisTable, ty: AxisTable, weight: np.ndarray, cfg: DisplayConfig, dtype):
@@ -288,8 +289,8 @@ class KroneckerTerms:
         flat = pattern.reshape(n_y, n_x * c)
 
         def term(r):                                                             # (Ax_r (Ay_r L)^T)^T
-            rows = (self._ay[r] @ flat).reshape(h, n_x, c)
-            return self._ax[r] @ np.ascontiguousarray(rows.transpose(1, 0, 2)).reshape(n_x, h * c)
+            rows = (self.ay_terms[r] @ flat).reshape(h, n_x, c)
+            return self.ax_terms[r] @ np.ascontiguousarray(rows.transpose(1, 0, 2)).reshape(n_x, h * c)
         parts = parallel_map(term, range(self.terms))
         total = parts[0]
         for part in parts[1:]:
@@ -306,7 +307,7 @@ class KroneckerTerms:
         stacked = np.empty((self.terms, h, n_x, c), dtype=self.ay.dtype)
 
         def term(r):                                                             # Y Ax_r = (Ax_r^T Y^T)^T
-            stacked[r] = (self._ax_t[r] @ columns).reshape(n_x, h, c).transpose(1, 0, 2)
+            stacked[r] = (self.ax_terms_t[r] @ columns).reshape(n_x, h, c).transpose(1, 0, 2)
         parallel_map(term, range(self.terms))
         return product(self._ay_t, stacked.reshape(self.terms * h, n_x * c)).reshape(n_y, n_x, c)
 
@@ -323,7 +324,7 @@ class KroneckerTerms:
         memory.require(24.0 * self.nnz_bound,
                        f"the explicit wave projection matrix (up to {self.nnz_bound:.3g} non-zeros)")
         out = None
-        for ay, ax in zip(self._ay, self._ax):
+        for ay, ax in zip(self.ay_terms, self.ax_terms):
             part = sp.kron(ay, ax, format="csr")
             out = part if out is None else out + part
         return out

@@ -243,12 +243,11 @@ class KroneckerOperator:
     transpose, is one product's channels), its transposes as gathers and its sums in its order."""
 
     def __init__(self, terms, module):
-        import scipy.sparse as sp
         self.m, self.terms = module, terms
-        self.ay = [SlicedMatrix(a, module) for a in terms._ay]
-        self.ax = [SlicedMatrix(a, module) for a in terms._ax]
-        self.ax_t = [SlicedMatrix(a, module) for a in terms._ax_t]
-        self.ay_t = SlicedMatrix(sp.hstack([a.T for a in terms._ay], format="csr"), module)
+        self.ay = [SlicedMatrix(a, module) for a in terms.ay_terms]
+        self.ax = [SlicedMatrix(a, module) for a in terms.ax_terms]
+        self.ax_t = [SlicedMatrix(a, module) for a in terms.ax_terms_t]
+        self.ay_t = SlicedMatrix(terms.ay_t, module)
         self.scale = None if terms.row_scale is None else module.Float(terms.row_scale.ravel())
 
     def _swap(self, x, a: int, b: int, c: int):
