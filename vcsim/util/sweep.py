@@ -66,7 +66,13 @@ class Sweep:
         from dask.distributed import Client, LocalCluster
         if self.scheduler is None:
             # Workers start with Ctrl-C ignored (inherited): a terminal's SIGINT reaches the whole
-            # process group, and only this process should answer it, in one line, closing them.
+            # process group, and only this process should answer it, in one line, closing them. The
+            # semaphores a Ctrl-C leaves behind in Dask's start-up are freed by multiprocessing's
+            # resource tracker (a child started here, with this environment), which would say so
+            # in a warning after that line: its own UserWarnings are not printed.
+            quiet = "ignore::UserWarning:multiprocessing.resource_tracker"
+            if quiet not in os.environ.get("PYTHONWARNINGS", ""):
+                os.environ["PYTHONWARNINGS"] = ",".join(filter(None, [os.environ.get("PYTHONWARNINGS"), quiet]))
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
             try:
                 self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
