@@ -17,6 +17,7 @@ from vcsim.solvers.backends import arrays_for, backend_problem, pick_backend
 from vcsim.solvers.lightfield import solve_fast
 
 SMALL = 24      # pinholes per side
+COMA = ["eye.model=zernike", "eye.zernike_um=[0,0,0,0,1.0,0,0,0.6]"]
 DRJIT = [pytest.param(name, marks=pytest.mark.skipif(backend_problem(name) is not None, reason=f"no {name} backend"))
          for name in ("llvm", "cuda")]
 
@@ -28,21 +29,33 @@ def backend(request):
 
 @pytest.fixture(scope="module", params=["thin-lens", "zernike coma"])
 def projection(request):
-    overrides = [] if request.param == "thin-lens" else ["eye.model=zernike", "eye.zernike_um=[0,0,0,0,1.0,0,0,0.6]"]
+    overrides = [] if request.param == "thin-lens" else COMA
     return LightFieldProjection(load_config("ipod-touch4", overrides).cropped(SMALL, SMALL - 4))
+
+
+def _products_match(P, backend: str, channels: int, seed: int) -> None:
+    """P l and P^T y on ``backend`` are NumPy's: to the bit on llvm, within 1e-6 on a GPU."""
+    rng = np.random.default_rng(seed)
+    shape = () if channels == 1 else (channels,)
+    pattern = rng.random(P.pattern_shape + shape).astype(np.float32)
+    perceived = rng.random(P.perceived_shape + shape).astype(np.float32)
+    arrays = arrays_for(P, backend, channels)
+    tolerance = 0.0 if backend == "llvm" else 1e-6
+    for ours, numpys in ((arrays.apply(arrays.put(pattern)), P.apply(pattern)),
+                         (arrays.adjoint(arrays.put(perceived)), P.adjoint(perceived))):
+        np.testing.assert_allclose(arrays.get(ours), numpys, rtol=tolerance, atol=0)
+
+
+def _solve_matches(P, goal: np.ndarray, backend: str) -> None:
+    """The fast solve on ``backend``: NumPy's iterations, and its pattern (to the bit on llvm)."""
+    reference, ours = solve_fast(P, goal, backend="numpy"), solve_fast(P, goal, backend=backend)
+    assert ours.iterations == reference.iterations > 10
+    assert np.abs(ours.pattern - reference.pattern).max() <= (0.0 if backend == "llvm" else 1e-5)
 
 
 @pytest.mark.parametrize("channels", [1, 3])
 def test_products_are_scipys_to_the_bit(projection, channels, backend):
-    rng = np.random.default_rng(3)
-    shape = () if channels == 1 else (channels,)
-    pattern = rng.random(projection.pattern_shape + shape).astype(np.float32)
-    perceived = rng.random(projection.perceived_shape + shape).astype(np.float32)
-    arrays = arrays_for(projection, backend, channels)
-    tolerance = 0.0 if backend == "llvm" else 1e-6
-    for ours, scipys in ((arrays.apply(arrays.put(pattern)), projection.apply(pattern)),
-                         (arrays.adjoint(arrays.put(perceived)), projection.adjoint(perceived))):
-        np.testing.assert_allclose(arrays.get(ours), scipys, rtol=tolerance, atol=0)
+    _products_match(projection, backend, channels, seed=3)
 
 
 @pytest.mark.parametrize("colour", [False, True])
@@ -67,19 +80,9 @@ def test_stacked_viewers_solve_on_drjit_like_numpy(backend):
     the CPU: P^T y summed over the viewers in their order on both)."""
     cfg = load_config("ipod-touch4").cropped(SMALL)
     stacked = StackedProjection([LightFieldProjection(c) for c in offset_configs(cfg, [-5.0, 5.0])])
-    arrays = arrays_for(stacked, backend, 1)
-    rng = np.random.default_rng(4)
-    pattern = rng.random(stacked.pattern_shape).astype(np.float32)
-    perceived = rng.random(stacked.perceived_shape).astype(np.float32)
-    tolerance = 0.0 if backend == "llvm" else 1e-6
-    np.testing.assert_allclose(arrays.get(arrays.apply(arrays.put(pattern))), stacked.apply(pattern), rtol=tolerance)
-    np.testing.assert_allclose(arrays.get(arrays.adjoint(arrays.put(perceived))), stacked.adjoint(perceived),
-                               rtol=tolerance)
+    _products_match(stacked, backend, 1, seed=4)
     h, w = stacked.block_shape
-    goal = np.concatenate([scaled_target(make_target("camera", w, h), 0.0)] * 2)
-    reference, ours = solve_fast(stacked, goal, backend="numpy"), solve_fast(stacked, goal, backend=backend)
-    assert ours.iterations == reference.iterations > 10
-    assert np.abs(ours.pattern - reference.pattern).max() <= (0.0 if backend == "llvm" else 1e-5)
+    _solve_matches(stacked, np.concatenate([scaled_target(make_target("camera", w, h), 0.0)] * 2), backend)
 
 
 def test_a_backend_that_cannot_run_names_what_to_install(monkeypatch):
@@ -101,22 +104,10 @@ def test_a_backend_that_cannot_run_names_what_to_install(monkeypatch):
 def test_the_wave_models_kronecker_terms_run_on_drjit_like_numpy(eye, channels, backend):
     """The wave model's operator (Kronecker terms: exact for the thin lens, truncated for coma) runs
     its 1-D products on Dr.Jit in NumPy's order: products and pattern to the bit on the CPU."""
-    overrides = ["optics.diffraction=wave"] + ([] if eye == "thin-lens" else
-                                               ["eye.model=zernike", "eye.zernike_um=[0,0,0,0,1.0,0,0,0.6]"])
+    overrides = ["optics.diffraction=wave"] + ([] if eye == "thin-lens" else COMA)
     P = LightFieldProjection(load_config("ipod-touch4", overrides).cropped(SMALL, SMALL - 4))
     assert P.kronecker_terms is not None
-    rng = np.random.default_rng(5)
-    shape = () if channels == 1 else (channels,)
-    pattern = rng.random(P.pattern_shape + shape).astype(np.float32)
-    perceived = rng.random(P.perceived_shape + shape).astype(np.float32)
-    arrays = arrays_for(P, backend, channels)
-    tolerance = 0.0 if backend == "llvm" else 1e-6
-    for ours, numpys in ((arrays.apply(arrays.put(pattern)), P.apply(pattern)),
-                         (arrays.adjoint(arrays.put(perceived)), P.adjoint(perceived))):
-        np.testing.assert_allclose(arrays.get(ours), numpys, rtol=tolerance, atol=0)
+    _products_match(P, backend, channels, seed=5)
     if channels == 1:
         h, w = P.perceived_shape
-        goal = scaled_target(make_target("camera", w, h), 0.0)
-        reference, ours = solve_fast(P, goal, backend="numpy"), solve_fast(P, goal, backend=backend)
-        assert ours.iterations == reference.iterations > 10
-        assert np.abs(ours.pattern - reference.pattern).max() <= (0.0 if backend == "llvm" else 1e-5)
+        _solve_matches(P, scaled_target(make_target("camera", w, h), 0.0), backend)

@@ -179,6 +179,13 @@ def _gram_root(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return q[:, keep] * np.sqrt(lam[keep]), q[:, keep] / np.sqrt(lam[keep])
 
 
+def _by_cell(table: AxisTable, values: np.ndarray, cells: int) -> np.ndarray:
+    """``values`` (the table's pairs, ...) summed over the pairs of each cell: (cells, ...)."""
+    summing = sp.csr_matrix((table.valid.ravel().astype(float), (table.cell.ravel(), np.arange(table.valid.size))),
+                            shape=(cells, table.valid.size))
+    return summing @ values
+
+
 def kronecker_nnz_bound(ay_indptr: np.ndarray, ax_indptr: np.ndarray, h: int, w: int) -> int:
     """sum_r nnz(Ay_r) nnz(Ax_r), an upper bound on the explicit matrix's non-zeros, from the stacked
     factors' CSR row pointers (R blocks of h and of w rows). In int64: SciPy's int32 pointers
@@ -258,12 +265,9 @@ class KroneckerTerms:
         ax = fx @ (inverse_x @ (vt[:rank].T * scale))
         # each cell's row rescaled to its exact sum, (Cy fy) Wt (Cx fx)^T, Cy summing the pairs by cell:
         # white stays exactly white, the truncation's error left only in how a row's weight is shared
-        by_cell = lambda table, values, cells: sp.csr_matrix(  # noqa: E731
-            (table.valid.ravel().astype(float), (table.cell.ravel(), np.arange(table.valid.size))),
-            shape=(cells, table.valid.size)) @ values
         h, w = cfg.lightfield_height, cfg.lightfield_width
-        exact = by_cell(ty, fy, h) @ (weight_t @ by_cell(tx, fx, w).T)
-        kept = by_cell(ty, ay, h) @ by_cell(tx, ax, w).T
+        exact = _by_cell(ty, fy, h) @ (weight_t @ _by_cell(tx, fx, w).T)
+        kept = _by_cell(ty, ay, h) @ _by_cell(tx, ax, w).T
         seen = np.abs(kept) > 1e-9 * max(float(np.abs(kept).max()), 1e-300)
         row_scale = np.divide(exact, kept, out=np.ones_like(kept), where=seen)
         # its explicit matrix gathered per cell from ay ax^T (every term reaches every pair: a sum of

@@ -68,8 +68,9 @@ def check_photograph(source, spp: int, passes: int, film_px_per_cell: int = 3) -
     film or launch beyond memory; returns the film. ``source``: the hardware or its configuration."""
     if spp < passes:
         raise VcsimError(f"samples per pixel must be >= the number of passes ({passes}), got {spp}")
-    check_film_sensor(source)
-    film = film_for(build_hardware(source).cfg, film_px_per_cell)
+    hardware = build_hardware(source)
+    check_film_sensor(hardware)
+    film = film_for(hardware.cfg, film_px_per_cell)
     memory.require(RAY_BYTES * film.width * film.height * (spp // passes),
                    f"a {film.width}x{film.height} photograph at {spp // passes} samples per pixel per pass")
     return film

@@ -106,8 +106,8 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
     target = goal.astype(dtype)
     x = _start(P, goal).astype(dtype)
     row_max = float(P.apply(np.ones(P.pattern_shape, dtype=dtype)).max())  # max P 1 >= lambda_max
-    step = np.where(weight > 0, 1.0 / (2.0 * row_max * np.maximum(weight, 1e-30)), 0.0).astype(dtype)
-    step = 2 * step                   # the gradient of the squared residual is 2 P^T r: 2 s g = s (2 g), bit for bit
+    # the step D^-1 / (2 max P 1) on the squared residual's gradient 2 P^T r: D^-1 / max P 1 on P^T r
+    step = np.where(weight > 0, 1.0 / (row_max * np.maximum(weight, 1e-30)), 0.0).astype(dtype)
     if x.ndim == 3:
         step = np.ascontiguousarray(np.broadcast_to(step[..., None], x.shape))
     arrays = arrays_for(P, backend, 1 if x.ndim == 2 else x.shape[2])
