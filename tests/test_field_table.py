@@ -15,6 +15,7 @@ from contract_reference import monte_carlo_perceived, small_config
 from test_render_eyes import _pattern, _render, _z
 
 from vcsim.config import load_config
+from vcsim.errors import VcsimError
 from vcsim.eyes import ZernikeEye
 from vcsim.hardware import build_hardware
 from vcsim.projection import LightFieldProjection
@@ -149,3 +150,8 @@ def test_a_table_beside_the_axis_is_written_without_an_on_axis_wavefront():
     assert summary["focus_mm"] is None and "do not surround the eye's axis" in summary["note"]
     assert summary["zernike_um"][7] == pytest.approx(ZernikeEye(6.0, 250.0, field=rows).zernike_at((-10.0, 0.0))[7])
     assert "focus_mm         -" in format_eye_summary(summary, "beside")
+    middle = eye_summary(cfg)                                   # no field asked: the mean of the table's points
+    assert middle["field_deg"] == pytest.approx([-13.5, 0.0]) and "mean of the points" in middle["note"]
+    assert middle["zernike_um"][7] == pytest.approx(ZernikeEye(6.0, 250.0, field=rows).zernike_at((-13.5, 0.0))[7])
+    with pytest.raises(VcsimError, match="outside the eye.field points"):
+        eye_summary(cfg, field_deg=(0.0, 0.0))                  # the axis, asked for: refused, not moved

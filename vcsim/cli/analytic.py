@@ -87,8 +87,9 @@ def parse_eye(sub) -> None:
     p = sub.add_parser("eye", help="the eye model: focus, power, refraction, Zernike wavefront")
     add_config(p)
     p.add_argument("--wavelength-nm", type=wavelength, default=None, help="another wavelength (default the eye's)")
-    p.add_argument("--field-deg", type=float, nargs=2, metavar=("X", "Y"), default=(0.0, 0.0),
-                   help="the display point at these field angles from the eye's axis (degrees; default 0 0)")
+    p.add_argument("--field-deg", type=float, nargs=2, metavar=("X", "Y"), default=None,
+                   help="the display point at these field angles from the eye's axis (degrees; default 0 0, or "
+                        "the mean of a measured eye.field table that does not surround the axis)")
     add_json(p, "the eye")
     p.set_defaults(func=cmd_eye)
     p = sub.add_parser("psf", help="the eye's geometric and Fourier-optics PSFs (EXR + PNG + JSON)")

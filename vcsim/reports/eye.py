@@ -33,9 +33,10 @@ PSF_OUTPUTS = ("psf_geometric.exr", "psf_fourier.exr", "psf_geometric.png", "psf
                "psf.json")
 
 
-def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None, field_deg=(0.0, 0.0)) -> dict:
+def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None, field_deg=None) -> dict:
     """The eye of ``cfg`` at ``wavelength_nm`` (default its own) as ``vcsim eye`` prints it, for the
-    display point at field angles ``field_deg`` (degrees from the eye's axis; default on it).
+    display point at field angles ``field_deg`` (degrees from the eye's axis; default on it, or for
+    a measured field table that does not surround the axis the mean of its points, inside it).
 
     Returns
     -------
@@ -49,10 +50,12 @@ def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None, field_de
         The focus and power are the eye's on its axis: None (and a note) for a measured field table
         whose points do not surround the axis, which vcsim does not extrapolate.
     """
-    field_deg = check_field_deg(field_deg)
     eye = eye_model(cfg.eye, wavelength_nm)
     table = getattr(eye, "field_table", None)
     beside = table is not None and table.outside_deg((0.0, 0.0)) > 1e-9
+    chosen = field_deg is None and beside
+    field_deg = check_field_deg(table.degrees.mean(axis=0) if chosen else (0.0, 0.0) if field_deg is None
+                                else field_deg)
     axis = ("focus_mm", "paraxial_focus_mm", "power_d")
     described = {"model": eye.model, "wavelength_nm": eye.wavelength_nm, "pupil_mm": eye.pupil_mm,
                  "distance_mm": eye.distance_mm, "accommodation_d": eye.accommodation_d,
@@ -67,7 +70,9 @@ def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None, field_de
         out["note"] = FIELD_NOTES[cfg.eye.field or "traced"]
     if beside:
         out["note"] = ("the eye.field points do not surround the eye's axis: its on-axis focus and power are "
-                       "not known (vcsim does not extrapolate a measured wavefront)")
+                       "not known (vcsim does not extrapolate a measured wavefront)" +
+                       ("; the wavefront shown is at the mean of the points (--field-deg X Y picks another)"
+                        if chosen else ""))
     return out
 
 
