@@ -75,10 +75,12 @@ def test_the_default_backend_is_cuda_with_a_gpu_else_numpy():
     assert pick_backend(None) == ("cuda" if backend_problem("cuda") is None else "numpy")
 
 
-def test_stacked_viewers_solve_on_drjit_like_numpy(backend):
-    """Several viewers' stacked operator: the products and the pattern like NumPy's (bit for bit on
-    the CPU: P^T y summed over the viewers in their order on both)."""
-    cfg = load_config("ipod-touch4").cropped(SMALL)
+@pytest.mark.parametrize("optics", ["none", "wave"])
+def test_stacked_viewers_solve_on_drjit_like_numpy(optics, backend):
+    """Several viewers' stacked operator, each viewer's own on Dr.Jit (explicit, or the wave model's
+    Kronecker terms): the products and the pattern like NumPy's (bit for bit on the CPU: P^T y
+    summed over the viewers in their order on both)."""
+    cfg = load_config("ipod-touch4", [f"optics.diffraction={optics}"]).cropped(SMALL)
     stacked = StackedProjection([LightFieldProjection(c) for c in offset_configs(cfg, [-5.0, 5.0])])
     _products_match(stacked, backend, 1, seed=4)
     h, w = stacked.block_shape

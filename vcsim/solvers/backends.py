@@ -213,26 +213,39 @@ class SlicedMatrix:
 
 
 class SlicedOperator:
-    """An explicit operator on a Dr.Jit backend: P, and P^T per viewer, as :class:`SlicedMatrix` (one
-    display's projection has one P^T; several viewers' stacked, :class:`~vcsim.projection.StackedProjection`,
-    each viewer's, their products summed in the viewers' order as NumPy sums them: the same bits)."""
+    """One display's explicit operator on a Dr.Jit backend: P and P^T, each a :class:`SlicedMatrix`."""
 
     def __init__(self, P, module):
-        self.m = module
         self.forward = SlicedMatrix(P.matrix, module)
-        self.backward = [SlicedMatrix(v.matrix.T.tocsr(), module) for v in getattr(P, "projections", [P])]
+        self.backward = SlicedMatrix(P.matrix.T.tocsr(), module)
 
     def apply(self, pattern, channels: int):
         return self.forward.times(pattern, channels)
 
     def adjoint(self, perceived, channels: int):
+        return self.backward.times(perceived, channels)
+
+
+class StackedOperator:
+    """Several viewers' stacked operator (:class:`~vcsim.projection.StackedProjection`) on a Dr.Jit
+    backend: each viewer's own (:meth:`DrJitArrays.operator_of`: explicit, or Kronecker terms), their
+    perceived images one after another and their back-projections summed in the viewers' order, as
+    NumPy sums them: the same bits."""
+
+    def __init__(self, viewers: list, module):
+        self.m, self.viewers = module, viewers
+
+    def apply(self, pattern, channels: int):
         import drjit as dr
-        size = self.backward[0].n_cols * channels                        # one viewer's perceived values
+        return dr.concat([viewer.apply(pattern, channels) for viewer in self.viewers])
+
+    def adjoint(self, perceived, channels: int):
+        import drjit as dr
+        size = dr.width(perceived) // len(self.viewers)                 # one viewer's perceived values
         total = None
-        for k, matrix in enumerate(self.backward):
-            block = perceived if len(self.backward) == 1 else \
-                dr.gather(self.m.Float, perceived, dr.arange(self.m.UInt32, k * size, (k + 1) * size))
-            part = matrix.times(block, channels)
+        for k, viewer in enumerate(self.viewers):
+            block = dr.gather(self.m.Float, perceived, dr.arange(self.m.UInt32, k * size, (k + 1) * size))
+            part = viewer.adjoint(block, channels)
             total = part if total is None else total + part
         return total
 
@@ -299,9 +312,13 @@ class DrJitArrays:
 
     @staticmethod
     def operator_of(P, backend: str):
-        """P on ``backend``: its Kronecker terms where it has them, else its explicit matrix."""
-        terms = getattr(P, "kronecker_terms", None)
-        return SlicedOperator(P, _module(backend)) if terms is None else KroneckerOperator(terms, _module(backend))
+        """P on ``backend``: its Kronecker terms where it has them, else its explicit matrix; several
+        viewers stacked, each viewer's own."""
+        module = _module(backend)
+        if hasattr(P, "projections"):
+            return StackedOperator([DrJitArrays.operator_of(v, backend) for v in P.projections], module)
+        terms = P.kronecker_terms
+        return SlicedOperator(P, module) if terms is None else KroneckerOperator(terms, module)
 
     def put(self, array: np.ndarray):
         return self.m.Float(np.ascontiguousarray(array, dtype=np.float32).ravel())
