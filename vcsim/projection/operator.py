@@ -123,8 +123,7 @@ class LightFieldProjection:
         if hardware.field_landing is not None:   # an eye followed across the field, at every pinhole
             self.eye, self.field, self.wave, self._terms = None, hardware.field_landing, None, None
             self._matrix = traced_matrix(hardware, quad, dtype)
-            self._blocks = row_blocks(self._matrix)
-            self._blocks_t = row_blocks(self._matrix.T.tocsr())
+            self._hold_blocks()
             return
         # the eye: the thin lens as it always was, any other model in its isoplanatic reduced form
         self.eye, self.field = hardware.reduced, None
@@ -164,18 +163,22 @@ class LightFieldProjection:
             self._terms = KroneckerTerms.separable(tx, ty, weight, cfg, dtype) if extra_x is None else \
                 KroneckerTerms.coupled(tx, ty, block_weight(weight, block, quad.pupil_cells, extra_x.shape[0],
                                                             hole_weight.shape[0]), cfg, dtype, quad.coupling_tolerance)
-            self._matrix = None
+            self._matrix = self._transposed = None
             seen = self._terms.nnz_bound > 0
         else:
             self._terms = None
             self._matrix = assemble(cfg, quad, tx, ty, weight, hole_weight, extra_x, block, dtype)
-            self._blocks = row_blocks(self._matrix)
-            self._blocks_t = row_blocks(self._matrix.T.tocsr())
+            self._hold_blocks()
             seen = self._matrix.nnz > 0
         if not seen:
             raise VcsimError(f"the eye sees none of the display: no ray from the {cfg.eye.pupil_mm:g} mm pupil at "
                              f"({cfg.eye.offset_x_mm:g}, {cfg.eye.offset_y_mm:g}) mm through a pinhole reaches "
                              f"the {cfg.width_mm:g} x {cfg.height_mm:g} mm panel")
+
+    def _hold_blocks(self) -> None:
+        """The explicit matrix's transpose, and both in row blocks for the threaded products."""
+        self._transposed = self._matrix.T.tocsr()
+        self._blocks, self._blocks_t = row_blocks(self._matrix), row_blocks(self._transposed)
 
     # ---- operator interface ---------------------------------------------------------------
     @property
@@ -184,6 +187,14 @@ class LightFieldProjection:
         if self._matrix is None:
             self._matrix = self._terms.explicit()
         return self._matrix
+
+    @property
+    def transposed(self) -> sp.csr_matrix:
+        """The explicit matrix's transpose as CSR: the one the products use (the wave model's built on
+        first use, like :attr:`matrix`)."""
+        if self._transposed is None:
+            self._transposed = self.matrix.T.tocsr()
+        return self._transposed
 
     @property
     def kronecker_terms(self):

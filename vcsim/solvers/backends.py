@@ -217,7 +217,7 @@ class SlicedOperator:
 
     def __init__(self, P, module):
         self.forward = SlicedMatrix(P.matrix, module)
-        self.backward = SlicedMatrix(P.matrix.T.tocsr(), module)
+        self.backward = SlicedMatrix(P.transposed, module)
 
     def apply(self, pattern, channels: int):
         return self.forward.times(pattern, channels)
