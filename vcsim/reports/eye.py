@@ -53,9 +53,10 @@ def eye_summary(cfg: DisplayConfig, wavelength_nm: float | None = None, field_de
     eye = eye_model(cfg.eye, wavelength_nm)
     table = getattr(eye, "field_table", None)
     beside = table is not None and table.outside_deg((0.0, 0.0)) > 1e-9
-    chosen = field_deg is None and beside
-    field_deg = check_field_deg(table.degrees.mean(axis=0) if chosen else (0.0, 0.0) if field_deg is None
-                                else field_deg)
+    chosen = field_deg is None and beside                 # no field asked, and the axis lies outside the table
+    if field_deg is None:
+        field_deg = table.degrees.mean(axis=0) if chosen else (0.0, 0.0)
+    field_deg = check_field_deg(field_deg)
     axis = ("focus_mm", "paraxial_focus_mm", "power_d")
     described = {"model": eye.model, "wavelength_nm": eye.wavelength_nm, "pupil_mm": eye.pupil_mm,
                  "distance_mm": eye.distance_mm, "accommodation_d": eye.accommodation_d,
