@@ -71,8 +71,11 @@ def test_solve_matches_the_numpy_path_and_repeats_itself(projection, colour, bac
     assert np.array_equal(first.pattern, again.pattern)
 
 
-def test_the_default_backend_is_cuda_with_a_gpu_else_numpy():
-    assert pick_backend(None) == ("cuda" if backend_problem("cuda") is None else "numpy")
+def test_the_default_backend_is_cuda_with_a_gpu_else_numba_where_the_operator_factorises(projection):
+    """cuda where a GPU is present; else numba (installed with vcsim) for an operator that factorises
+    per axis (the thin lens), numpy for one that does not (the coma eye's explicit matrix)."""
+    cpu = "numba" if projection.factorised() is not None else "numpy"
+    assert pick_backend(None, projection) == ("cuda" if backend_problem("cuda") is None else cpu)
 
 
 @pytest.mark.parametrize("optics", ["none", "wave"])
@@ -98,6 +101,8 @@ def test_a_backend_that_cannot_run_names_what_to_install(monkeypatch):
         pick_backend("llvm")
     monkeypatch.setitem(sys.modules, "drjit", None)              # Dr.Jit not installed at all
     assert backend_problem("llvm") == "backend llvm needs Dr.Jit: pip install drjit (or mitsuba, which brings it)"
+    monkeypatch.setitem(sys.modules, "numba", None)              # nor Numba
+    assert backend_problem("numba") == "backend numba needs Numba: pip install numba"
     assert pick_backend(None) == "numpy"
 
 

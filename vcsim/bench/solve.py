@@ -38,8 +38,8 @@ from vcsim.projection.raysampled import sampled_projection
 from vcsim.solvers.backends import arrays_for, backend_problem
 from vcsim.solvers.lightfield import solve_fast, solve_lbfgsb
 
-PIPELINES = ("seed", "analytic_lbfgsb", "fast", "fast_to_seed_psnr", "fast_llvm", "fast_cuda")
-BACKEND_OF = {"fast": "numpy", "fast_llvm": "llvm", "fast_cuda": "cuda"}   # the fast solve's pipelines
+PIPELINES = ("seed", "analytic_lbfgsb", "fast", "fast_to_seed_psnr", "fast_numba", "fast_llvm", "fast_cuda")
+BACKEND_OF = {"fast": "numpy", "fast_numba": "numba", "fast_llvm": "llvm", "fast_cuda": "cuda"}   # the fast solves
 
 
 def default_pipelines() -> list[str]:
@@ -94,8 +94,8 @@ def _bench_solve_size(cfg, target: str, repeats: int, progress: bool, pipelines:
                 "iterations": result.iterations}
 
     def fast_pipeline(name, backend="numpy", **options):
-        def build():
-            fresh = LightFieldProjection(cfg)
+        def build():                                # numba: the per-axis terms and their taps alone
+            fresh = LightFieldProjection(cfg, explicit=backend != "numba")
             arrays_for(fresh, backend, 1)           # a Dr.Jit backend's P and P^T, converted once
             return fresh
         runs = []

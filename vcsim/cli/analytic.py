@@ -187,9 +187,11 @@ def parse_solve(sub) -> None:
     p.add_argument("--init", help="photograph: the panel pattern (EXR/PNG) the loop starts from (default the fast "
                                   "light-field solve)")
     p.add_argument("--budget", type=number, default=None, help="photograph: stop the loop after this many seconds")
-    p.add_argument("--backend", default=None, help="fast: where the iterations run, numpy, llvm (Dr.Jit on the CPU) "
-                                                    "or cuda (Dr.Jit on an NVIDIA GPU); default cuda where a GPU "
-                                                    "is present, else numpy (docs/solvers.md)")
+    p.add_argument("--backend", default=None, help="fast: where the iterations run, numpy, numba (compiled per-axis "
+                                                    "products on the CPU), llvm (Dr.Jit on the CPU) or cuda (Dr.Jit "
+                                                    "on an NVIDIA GPU); default cuda where a GPU is present, else "
+                                                    "numba where the operator factorises, else numpy "
+                                                    "(docs/solvers.md)")
     p.add_argument("--layers", type=count, default=2, help="multilayer: number of layers (default 2)")
     p.add_argument("--virtual", action="store_true",
                    help="multilayer: virtual layers synthesised by the light-field display (thesis 6.1.3)")

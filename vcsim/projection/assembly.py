@@ -75,6 +75,12 @@ _THREADS = max(1, min(os.cpu_count() or 1, 8))
 _POOL = ThreadPoolExecutor(_THREADS) if _THREADS > 1 else None
 
 
+def split_range(count: int) -> list[tuple[int, int]]:
+    """``range(count)`` as one contiguous (lo, hi) span per thread."""
+    cuts = np.linspace(0, count, _THREADS + 1).astype(int)
+    return [(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+
 def row_blocks(matrix: sp.csr_matrix) -> list[sp.csr_matrix]:
     """Split a CSR matrix into one row block per core (SciPy's products release the GIL)."""
     cuts = np.searchsorted(matrix.indptr, np.linspace(0, matrix.nnz, _THREADS + 1))

@@ -73,6 +73,7 @@ Usage::
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 import scipy.sparse as sp
@@ -113,16 +114,22 @@ class LightFieldProjection:
     ``field`` the :class:`vcsim.eyes.field.FieldLanding` integrated (:mod:`vcsim.projection.field_tables`).
     """
 
-    def __init__(self, source, quadrature: Quadrature | None = None, dtype=np.float32):
+    def __init__(self, source, quadrature: Quadrature | None = None, dtype=np.float32, explicit: bool = True):
         self.hardware = hardware = build_hardware(source)
         self.cfg = cfg = hardware.cfg
         self.quadrature = quad = quadrature or Quadrature()
         self.perceived_shape = (cfg.lightfield_height, cfg.lightfield_width)
         self.pattern_shape = (cfg.panel.height_px, cfg.panel.width_px)
-        require_memory(hardware)
+        self._dtype = np.dtype(dtype)
+        # explicit=False: an operator that factorises per axis keeps its terms and builds the explicit
+        # matrix on first use (what the numba backend's solve needs is the terms alone)
+        lazy = not explicit and hardware.field_landing is None and \
+            (hardware.reduced is None or hardware.reduced.residual is None)
+        if not lazy:
+            require_memory(hardware)
         if hardware.field_landing is not None:   # an eye followed across the field, at every pinhole
             self.eye, self.field, self.wave, self._terms = None, hardware.field_landing, None, None
-            self._matrix = traced_matrix(hardware, quad, dtype)
+            self._matrix, self._tables = traced_matrix(hardware, quad, dtype), None
             self._hold_blocks()
             return
         # the eye: the thin lens as it always was, any other model in its isoplanatic reduced form
@@ -163,13 +170,15 @@ class LightFieldProjection:
             self._terms = KroneckerTerms.separable(tx, ty, weight, cfg, dtype) if extra_x is None else \
                 KroneckerTerms.coupled(tx, ty, block_weight(weight, block, quad.pupil_cells, extra_x.shape[0],
                                                             hole_weight.shape[0]), cfg, dtype, quad.coupling_tolerance)
-            self._matrix = self._transposed = None
+            self._matrix = self._transposed = self._tables = None
             seen = self._terms.nnz_bound > 0
         else:
-            self._terms = None
-            self._matrix = assemble(cfg, quad, tx, ty, weight, hole_weight, extra_x, block, dtype)
-            self._hold_blocks()
-            seen = self._matrix.nnz > 0
+            self._terms, self._tables = None, (tx, ty, weight) if extra_x is None else None
+            self._assemble = partial(assemble, cfg, quad, tx, ty, weight, hole_weight, extra_x, block, dtype)
+            self._matrix = self._transposed = None
+            if not lazy:
+                self._explicit()
+            seen = self._matrix.nnz > 0 if self._matrix is not None else self.factorised().nnz_bound > 0
         if not seen:
             raise VcsimError(f"the eye sees none of the display: no ray from the {cfg.eye.pupil_mm:g} mm pupil at "
                              f"({cfg.eye.offset_x_mm:g}, {cfg.eye.offset_y_mm:g}) mm through a pinhole reaches "
@@ -180,20 +189,30 @@ class LightFieldProjection:
         self._transposed = self._matrix.T.tocsr()
         self._blocks, self._blocks_t = row_blocks(self._matrix), row_blocks(self._transposed)
 
+    def _explicit(self) -> sp.csr_matrix:
+        """The geometric operator's explicit matrix, assembled now if it was deferred (``explicit=False``)."""
+        if self._matrix is None:
+            require_memory(self.hardware)
+            self._matrix = self._assemble()
+            self._hold_blocks()
+        return self._matrix
+
     # ---- operator interface ---------------------------------------------------------------
     @property
     def matrix(self) -> sp.csr_matrix:
-        """The explicit (h w) x (k h k w) CSR matrix (for the wave model built on first use)."""
+        """The explicit (h w) x (k h k w) CSR matrix (for the wave model, or with ``explicit=False``,
+        built on first use)."""
         if self._matrix is None:
-            self._matrix = self._terms.explicit()
+            self._matrix = self._terms.explicit() if self._terms is not None else self._explicit()
         return self._matrix
 
     @property
     def transposed(self) -> sp.csr_matrix:
         """The explicit matrix's transpose as CSR: the one the products use (the wave model's built on
         first use, like :attr:`matrix`)."""
+        matrix = self.matrix
         if self._transposed is None:
-            self._transposed = self.matrix.T.tocsr()
+            self._transposed = matrix.T.tocsr()
         return self._transposed
 
     @property
@@ -202,16 +221,28 @@ class LightFieldProjection:
         explicit matrix."""
         return self._terms
 
+    def factorised(self):
+        """The operator as :class:`KroneckerTerms` where it factorises per axis: the wave model's own
+        terms, or for an eye that does not couple x and y under geometric optics the exact sum over
+        the pupil rows (:meth:`KroneckerTerms.separable`, built on first use, the same operator as
+        the explicit matrix in another order of its sums). None for an eye coupling x and y under
+        geometric optics or traced across the field: only the explicit matrix holds those."""
+        if self._terms is not None or self._tables is None:
+            return self._terms
+        if not isinstance(self._tables, KroneckerTerms):
+            self._tables = KroneckerTerms.separable(*self._tables, self.cfg, self.dtype)
+        return self._tables
+
     @property
     def stored_values(self) -> int:
         """Values the operator holds: the matrix's non-zeros, or its Kronecker factors' (wave model)."""
         if self._terms is not None:
             return int(self._terms.ay.nnz + self._terms.ax.nnz)
-        return int(self._matrix.nnz)
+        return int(self._explicit().nnz)
 
     @property
     def dtype(self):
-        return (self._terms.ay if self._matrix is None else self._matrix).dtype
+        return self._dtype
 
     def _flat(self, image: np.ndarray, shape: tuple[int, int], what: str) -> np.ndarray:
         image = np.asarray(image)
@@ -226,6 +257,7 @@ class LightFieldProjection:
         if self._terms is not None:
             out = self._terms.apply(flat.reshape(self.pattern_shape + (-1,)))
         else:
+            self._explicit()
             out = product(self._blocks, flat)
         return out.reshape(self.perceived_shape + np.shape(pattern)[2:])
 
@@ -235,6 +267,7 @@ class LightFieldProjection:
         if self._terms is not None:
             out = self._terms.adjoint(flat.reshape(self.perceived_shape + (-1,)))
         else:
+            self._explicit()
             out = product(self._blocks_t, flat)
         return out.reshape(self.pattern_shape + np.shape(perceived)[2:])
 

@@ -25,7 +25,7 @@ from vcsim.errors import VcsimError
 from vcsim.projection.assembly import parallel_map
 from vcsim.util import memory
 
-BACKENDS = ("numpy", "llvm", "cuda")
+BACKENDS = ("numpy", "numba", "llvm", "cuda")
 SLICE = 32                      # rows per SELL slice: a CUDA warp, four AVX2 packets
 WINDOW = 1024                   # rows sorted by length within windows of this many
 CHUNK = 2**18                   # NumPy iterations' element-wise work: contiguous chunks of at least this many
@@ -37,6 +37,12 @@ def backend_problem(name: str) -> str | None:
     if name not in BACKENDS:
         return f"unknown backend {name!r} (known: {', '.join(BACKENDS)})"
     if name == "numpy":
+        return None
+    if name == "numba":
+        try:
+            import numba  # noqa: F401
+        except ImportError:
+            return "backend numba needs Numba: pip install numba"
         return None
     try:
         import drjit as dr
@@ -51,21 +57,31 @@ def backend_problem(name: str) -> str | None:
     return None
 
 
-def pick_backend(name: str | None = None) -> str:
-    """``name`` checked (one line if it cannot run here), or the fastest available: cuda, else numpy."""
+def pick_backend(name: str | None = None, P=None) -> str:
+    """``name`` checked (one line if it cannot run here), or the fastest available: cuda, else numba
+    for an operator that factorises per axis (``P``, or any when None), else numpy."""
     if name is None:
-        return "cuda" if backend_problem("cuda") is None else "numpy"
+        if backend_problem("cuda") is None:
+            return "cuda"
+        return "numba" if backend_problem("numba") is None and (P is None or factorises(P)) else "numpy"
     problem = backend_problem(name)
     if problem:
         raise VcsimError(problem)
     return name
 
 
-def backend_for(method: str, name: str | None) -> str:
-    """The backend a solve by ``method`` iterates on: for ``fast``, ``name`` checked (or the fastest,
-    :func:`pick_backend`); any other method runs on numpy and refuses another backend (one line)."""
+def factorises(P) -> bool:
+    """Whether operator ``P`` runs on the numba backend: one display's, factorised per axis
+    (:meth:`~vcsim.projection.LightFieldProjection.factorised`)."""
+    return getattr(P, "factorised", lambda: None)() is not None
+
+
+def backend_for(method: str, name: str | None) -> str | None:
+    """The backend a solve by ``method`` iterates on: for ``fast``, ``name`` checked, or None (the
+    fastest for the operator, chosen when it is built: :func:`pick_backend`); any other method runs
+    on numpy and refuses another backend (one line)."""
     if method == "fast":
-        return pick_backend(name)
+        return None if name is None else pick_backend(name)
     if name not in (None, "numpy"):
         raise VcsimError(f"a backend applies to the fast light-field solve, not {method}")
     return "numpy"
@@ -80,10 +96,20 @@ def arrays_for(P, backend: str | None, channels: int):
     On a Dr.Jit backend P and P^T are converted once per operator and kept while it lives, so
     repeated solves on one display (a video, a sweep of targets) start at once.
     """
-    backend = pick_backend(backend)
+    backend = pick_backend(backend, P)
     if backend == "numpy":
         return NumpyArrays(P)
     held = _RESIDENT.setdefault(P, {})
+    if backend == "numba":
+        from vcsim.solvers.compiled import CompiledOperator
+        if backend not in held:
+            if not factorises(P):
+                raise VcsimError("backend numba runs one display's operator that factorises per axis (an eye that "
+                                 "does not couple x and y, or the wave model); this one is an explicit matrix (an "
+                                 "eye traced across the field, or coupling x and y; several viewers; a chromatic "
+                                 "eye): use --backend numpy")
+            held[backend] = CompiledOperator(P.factorised(), P.cfg.mask.pixels_per_pinhole)
+        return CompiledArrays(P, channels, held[backend])
     if backend not in held:
         held[backend] = DrJitArrays.operator_of(P, backend)
     return DrJitArrays(P, backend, channels, held[backend])
@@ -108,17 +134,22 @@ class NumpyArrays:
         self.apply, self.adjoint = P.apply, P.adjoint
 
     @staticmethod
-    def put(array: np.ndarray) -> np.ndarray:
+    def put(array: np.ndarray, perceived: bool = False) -> np.ndarray:
         return array
 
     get = settled = put
 
     @staticmethod
-    def _chunks(*arrays: np.ndarray) -> list[tuple[np.ndarray, ...]]:
+    def _spans(size: int) -> list[tuple[int, int]]:
+        """Contiguous element spans of at least :data:`CHUNK`, at most :data:`CHUNKS` of them."""
+        count = max(1, min(CHUNKS, size // CHUNK))
+        cuts = np.linspace(0, size, count + 1).astype(int)
+        return [(int(lo), int(hi)) for lo, hi in zip(cuts[:-1], cuts[1:])]
+
+    @classmethod
+    def _chunks(cls, *arrays: np.ndarray) -> list[tuple[np.ndarray, ...]]:
         flat = [a.reshape(-1) for a in arrays]
-        count = max(1, min(CHUNKS, flat[0].size // CHUNK))
-        cuts = np.linspace(0, flat[0].size, count + 1).astype(int)
-        return [tuple(a[lo:hi] for a in flat) for lo, hi in zip(cuts[:-1], cuts[1:])]
+        return [tuple(a[lo:hi] for a in flat) for lo, hi in cls._spans(flat[0].size)]
 
     def step(self, y: np.ndarray, x: np.ndarray, gradient: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, float]:
         """``x_new = clip01(y - step * gradient)`` (written over ``gradient``) and the restart test
@@ -152,6 +183,43 @@ class NumpyArrays:
         """sum(a * b), summed by NumPy in float64 (pairwise, in a fixed order): the same bits whatever the
         BLAS, its thread count or its CPU kernels (``np.vdot`` calls BLAS, whose kernels differ)."""
         return float(np.sum(a * b, dtype=np.float64))
+
+
+class CompiledArrays(NumpyArrays):
+    """The fast solve for ``--backend numba`` (:mod:`vcsim.solvers.compiled`): patterns in the view
+    layout, one plane per channel (C, n_y, k Q'), perceived images as (C, h, w); the element-wise
+    work compiled too, over the NumPy path's spans."""
+
+    def __init__(self, P, channels: int, operator):
+        self.operator, self.channels, self.perceived_shape = operator, channels, P.perceived_shape
+
+    def put(self, array: np.ndarray, perceived: bool = False) -> np.ndarray:
+        array = np.asarray(array, dtype=np.float32)
+        planes = array[None] if array.ndim == 2 else np.moveaxis(array, 2, 0)
+        return np.ascontiguousarray(planes) if perceived else np.stack([self.operator.to_view(p) for p in planes])
+
+    def get(self, array: np.ndarray) -> np.ndarray:
+        planes = list(array) if array.shape[1:] == self.perceived_shape else \
+            [self.operator.from_view(p) for p in array]
+        return planes[0] if self.channels == 1 else np.stack(planes, axis=2)
+
+    def apply(self, view: np.ndarray) -> np.ndarray:
+        return np.stack([self.operator.apply(p) for p in view])
+
+    def adjoint(self, perceived: np.ndarray) -> np.ndarray:
+        out = np.empty((perceived.shape[0],) + self.operator.view_shape, dtype=np.float32)
+        for plane, target in zip(perceived, out):
+            self.operator.adjoint(plane, target)
+        return out
+
+    def step(self, y, x, gradient, step) -> tuple[np.ndarray, float]:
+        from vcsim.solvers.compiled import clipped_step
+        return gradient, clipped_step(y, x, gradient, step, self._spans(y.size))
+
+    def extrapolate(self, x_new, x, factor: float) -> np.ndarray:
+        from vcsim.solvers.compiled import extrapolated
+        extrapolated(x_new, x, factor, self._spans(x.size))
+        return x
 
 
 class SlicedMatrix:
@@ -320,7 +388,7 @@ class DrJitArrays:
         terms = P.kronecker_terms
         return SlicedOperator(P, module) if terms is None else KroneckerOperator(terms, module)
 
-    def put(self, array: np.ndarray):
+    def put(self, array: np.ndarray, perceived: bool = False):
         return self.m.Float(np.ascontiguousarray(array, dtype=np.float32).ravel())
 
     def get(self, array) -> np.ndarray:

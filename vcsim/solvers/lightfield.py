@@ -56,9 +56,10 @@ class SolveResult:
     method: str
 
 
-def _finish(P, goal, x, iterations, start, method) -> SolveResult:
+def _finish(P, goal, x, iterations, start, method, perceived=None) -> SolveResult:
+    """The result of pattern ``x``; its perceived image by ``P`` unless the solve's own products gave it."""
     pattern = x.reshape(P.pattern_shape + goal.shape[2:]).astype(np.float64)
-    perceived = P.apply(pattern).astype(np.float64)
+    perceived = (P.apply(pattern) if perceived is None else perceived).astype(np.float64)
     objective = float(np.mean((perceived - goal) ** 2))
     return SolveResult(pattern, perceived, goal, objective, iterations,
                        time.perf_counter() - start, method)
@@ -101,17 +102,18 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
     """
     start = time.perf_counter()
     _check_goal(P, goal)
-    weight = P.column_sums()                                         # D = P^T 1
+    grey = arrays_for(P, backend, 1)                                 # D and max P 1 on the same products
+    weight = grey.get(grey.adjoint(grey.put(np.ones(P.perceived_shape, dtype=np.float32), perceived=True)))
     dtype = weight.dtype                                             # the operator's float type
     target = goal.astype(dtype)
     x = _start(P, goal).astype(dtype)
-    row_max = float(P.apply(np.ones(P.pattern_shape, dtype=dtype)).max())  # max P 1 >= lambda_max
+    row_max = float(grey.get(grey.apply(grey.put(np.ones(P.pattern_shape, dtype=dtype)))).max())  # >= lambda_max
     # the step D^-1 / (2 max P 1) on the squared residual's gradient 2 P^T r: D^-1 / max P 1 on P^T r
     step = np.where(weight > 0, 1.0 / (row_max * np.maximum(weight, 1e-30)), 0.0).astype(dtype)
     if x.ndim == 3:
         step = np.ascontiguousarray(np.broadcast_to(step[..., None], x.shape))
-    arrays = arrays_for(P, backend, 1 if x.ndim == 2 else x.shape[2])
-    x, step, target = arrays.put(x), arrays.put(step), arrays.put(target)
+    arrays = grey if x.ndim == 2 else arrays_for(P, backend, x.shape[2])
+    x, step, target = arrays.put(x), arrays.put(step), arrays.put(target, perceived=True)
     y, t = x, 1.0
     history = []
     bar = progress_bar(total=max_iter, desc="solve (fast)", enabled=progress)
@@ -133,7 +135,8 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
                                                  and history[-1] <= stop_objective):
             break
     bar.close()
-    return _finish(P, goal, arrays.get(x), len(history), start, "fast")   # one history entry per iteration
+    perceived = arrays.get(arrays.apply(x))
+    return _finish(P, goal, arrays.get(x), len(history), start, "fast", perceived)   # one history entry per iteration
 
 
 def solve_lbfgsb(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int = 15000,
