@@ -7,9 +7,11 @@ Pipelines, at each size on the same display (default the ``ipod-touch4`` preset,
 * ``fast``: the analytic P + the fast solver (its own stopping rule);
 * ``fast_to_seed_psnr``: the same, stopped as soon as it reaches the seed pipeline's PSNR (the
   seed's noisy ray-sampled P converges to a worse pattern, so this is the equal-PSNR timing);
+* ``fast_numba``: the fast solver on the compiled per-axis products (:mod:`vcsim.solvers.compiled`),
+  the build being the per-axis terms and their taps alone (``explicit=False``: no explicit matrix);
 * ``fast_llvm``, ``fast_cuda``: the fast solver's iterations on Dr.Jit arrays
   (:mod:`vcsim.solvers.backends`), the build including P and P^T's conversion; listed by default
-  where the backend is available.
+  where the backend is available (``fast_numba`` too).
 
 A size is a square crop of that many pinholes per side, or ``full``: the config's own panel (the
 4K and 8K panels: ``--set panel.width_px=3840 --set panel.height_px=2160 --sizes full``).

@@ -122,7 +122,18 @@ def _module(backend: str):
     return drjit.llvm if backend == "llvm" else drjit.cuda
 
 
-class NumpyArrays:
+class Iterations:
+    """What every backend's arrays share: :meth:`step_and_extrapolate` from their ``step`` and
+    ``extrapolate`` (the extrapolation only when the step does not restart)."""
+
+    def step_and_extrapolate(self, y, x, gradient, step, factor: float):
+        """``(x_new, uphill, y_next)``: the clipped step (over ``gradient``), the restart test, and
+        ``x_new + factor (x_new - x)`` (over ``x``) unless the test restarts (then ``x_new``)."""
+        x_new, uphill = self.step(y, x, gradient, step)
+        return x_new, uphill, x_new if uphill > 0 else self.extrapolate(x_new, x, factor)
+
+
+class NumpyArrays(Iterations):
     """The fast solve on NumPy arrays and the operator's own (SciPy, threaded) products.
 
     :meth:`step` and :meth:`extrapolate` run in place, in contiguous chunks on the thread pool (one
@@ -212,14 +223,10 @@ class CompiledArrays(NumpyArrays):
             self.operator.adjoint(plane, target)
         return out
 
-    def step(self, y, x, gradient, step) -> tuple[np.ndarray, float]:
-        from vcsim.solvers.compiled import clipped_step
-        return gradient, clipped_step(y, x, gradient, step, self._spans(y.size))
-
-    def extrapolate(self, x_new, x, factor: float) -> np.ndarray:
-        from vcsim.solvers.compiled import extrapolated
-        extrapolated(x_new, x, factor, self._spans(x.size))
-        return x
+    def step_and_extrapolate(self, y, x, gradient, step, factor: float):
+        """Both in one compiled pass (:func:`vcsim.solvers.compiled.step_and_extrapolate`)."""
+        from vcsim.solvers.compiled import step_and_extrapolate
+        return gradient, step_and_extrapolate(y, x, gradient, step, factor, self._spans(y.size)), x
 
 
 class SlicedMatrix:
@@ -363,7 +370,7 @@ class KroneckerOperator:
         return self.ay_t.times(stacked, n_x * channels)
 
 
-class DrJitArrays:
+class DrJitArrays(Iterations):
     """The fast solve on Dr.Jit arrays (``llvm`` or ``cuda``): the operator as :class:`SlicedOperator`
     or, for the wave model, :class:`KroneckerOperator`.
 

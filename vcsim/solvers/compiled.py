@@ -12,19 +12,20 @@ gather, which is what bounds SciPy's CSR product (one value at a time, about 1 n
   ``Q'`` the pinholes per row plus ``pad`` on each side (zeros). The pixels that a run of cells
   j0 ... j1 sees through the pinhole dx to their right, at place s, are then one contiguous run.
 * **Taps.** Each term's x operator Ax_r is held, for each segment of :data:`SEGMENT` cells, as its
-  taps: the (dx, s) pairs that some cell of the segment sees, each with its weights over the
-  segment's cells (zeros where a cell does not see it).
+  taps: the (dx, s) pairs that some cell of the segment sees, each with its weights over the run
+  of the segment's cells from the first to the last that sees it (zeros between).
 * **Apply**, cell row by cell row: ``T_r = Ay_r[i] L`` (the few pattern rows the cell row sees,
-  whole rows at a time), then ``out[i, j0:j1] += w_tap * T_r[run]`` over the terms and taps.
-* **Adjoint:** ``U_r[i, run] += w_tap * y[i, j0:j1]`` over the terms and taps, then each pattern row
-  ``a`` is ``sum Ay_r[i, a] U_r[i]`` over the (r, i) that see it (:func:`_rows`).
+  whole rows at a time), then ``out[i, run] += w_tap * T_r[tap's run]`` over the terms and taps.
+* **Adjoint:** ``U_r[i, tap's run] += w_tap * y[i, run]`` over the terms and taps (:func:`_spread`),
+  then each pattern row ``a`` is ``sum Ay_r[i, a] U_r[i]`` over the (r, i) that see it, the U_r[i] of
+  a window of cell rows kept while the rows move down (:func:`_adjoint_rows`).
 
-Exact: the same sums as the NumPy path's Kronecker products, in another order (1e-6 relative in
-the products; ``tests/test_compiled.py`` checks them, the adjoint identity, white and the solved
-pattern against ``--backend numpy``). Deterministic: every output value is summed in one fixed
-order whatever the threads (each kernel call writes its own rows; the rows are split over vcsim's
-thread pool), so the same seed gives the same pattern. Numba compiles the kernels on first use and
-caches them beside this file.
+Exact: the same sums as the NumPy path's Kronecker products, in another order (float32: within
+5e-6 of the largest value; ``tests/test_compiled.py`` checks the products, the adjoint identity,
+white and the solve against ``--backend numpy``). Deterministic: every output value is summed in
+one fixed order whatever the threads (each kernel call writes its own rows; the rows are split over
+vcsim's thread pool), so the same seed gives the same pattern. Numba compiles the kernels on first
+use and caches them beside this file.
 """
 
 from __future__ import annotations
@@ -34,16 +35,35 @@ import numpy as np
 
 from vcsim.projection.assembly import parallel_map, split_range
 
-SEGMENT = 128        # cells per segment of the x taps: fewer idle weights than one set for the row, long runs
+SEGMENT = 128       # cells per segment of the x taps (64, 128 and 256 timed alike at 256^2; 32 slower)
+
+
+@numba.njit(nogil=True, cache=True, boundscheck=False)
+def _taps(weight, base, first, last, start, r, cells, wide, spread):
+    """Term r's x taps between one row of cells (``cells``, w values) and one padded view-layout row
+    (``wide``): ``cells[run] += w_tap * wide[tap's run]`` (the apply), or with ``spread`` the other
+    way, ``wide[tap's run] += w_tap * cells[run]`` (the adjoint)."""
+    w, segment = cells.size, weight.shape[1]
+    groups = -(-w // segment)
+    for g in range(groups):
+        j0 = g * segment
+        part = cells[j0:min(w, j0 + segment)]
+        for u in range(start[r * groups + g], start[r * groups + g + 1]):
+            a, b = first[u], last[u]
+            tw, run, here = weight[u, a:b], wide[base[u] + a:base[u] + b], part[a:b]
+            if spread:
+                for j in range(b - a):
+                    run[j] += tw[j] * here[j]
+            else:
+                for j in range(b - a):
+                    here[j] += tw[j] * run[j]
 
 
 @numba.njit(nogil=True, cache=True, boundscheck=False)
 def _apply_rows(indptr, indices, data, weight, base, first, last, start, view, out, lo, hi):
     """Cell rows ``lo:hi`` of P l: ``T_r = Ay_r[i] L`` for every term, then the x taps (module doc)."""
-    h, w = out.shape
-    segment = weight.shape[1]
-    groups = -(-w // segment)
-    terms = (start.size - 1) // groups
+    h = out.shape[0]
+    terms = (start.size - 1) // -(-out.shape[1] // weight.shape[1])
     rows = np.empty((terms, view.shape[1]), dtype=view.dtype)
     for i in range(lo, hi):
         for r in range(terms):
@@ -54,39 +74,17 @@ def _apply_rows(indptr, indices, data, weight, base, first, last, start, view, o
                 source = view[indices[k]]
                 for c in range(t.size):
                     t[c] += a * source[c]
-        total = out[i]
-        total[:] = 0
+        out[i] = 0
         for r in range(terms):
-            t = rows[r]
-            for g in range(groups):
-                j0 = g * segment
-                m = min(w, j0 + segment) - j0
-                part = total[j0:j0 + m]
-                for u in range(start[r * groups + g], start[r * groups + g + 1]):
-                    a, b = first[u], last[u]
-                    tw, run, into = weight[u, a:b], t[base[u] + a:base[u] + b], part[a:b]
-                    for j in range(b - a):
-                        into[j] += tw[j] * run[j]
+            _taps(weight, base, first, last, start, r, out[i], rows[r], False)
 
 
 @numba.njit(nogil=True, cache=True, boundscheck=False)
 def _spread(weight, base, first, last, start, y, spread):
     """``U_r = y Ax_r`` of one cell row ``y`` for every term r, into ``spread[r]``."""
-    w = y.size
-    segment = weight.shape[1]
-    groups = -(-w // segment)
     for r in range(spread.shape[0]):
-        u_row = spread[r]
-        u_row[:] = 0
-        for g in range(groups):
-            j0 = g * segment
-            m = min(w, j0 + segment) - j0
-            part = y[j0:j0 + m]
-            for u in range(start[r * groups + g], start[r * groups + g + 1]):
-                a, b = first[u], last[u]
-                tw, run, source = weight[u, a:b], u_row[base[u] + a:base[u] + b], part[a:b]
-                for j in range(b - a):
-                    run[j] += tw[j] * source[j]
+        spread[r] = 0
+        _taps(weight, base, first, last, start, r, y, spread[r], True)
 
 
 @numba.njit(nogil=True, cache=True, boundscheck=False)
@@ -114,23 +112,18 @@ def _adjoint_rows(indptr, term, cell, data, weight, base, first, last, start, pe
 
 
 @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath={"reassoc"})
-def _step(y, x, gradient, step, lo, hi):
-    """Elements ``lo:hi`` of ``x_new = clip01(y - step * gradient)`` (over ``gradient``), returning
-    their part of the restart test ``(y - x_new) . (x_new - x)`` (summed in float64)."""
+def _step(y, x, gradient, step, factor, lo, hi):
+    """Elements ``lo:hi`` of ``x_new = clip01(y - step * gradient)`` (over ``gradient``) and of the
+    extrapolation ``x_new + factor (x_new - x)`` (over ``x``), returning their part of the restart
+    test ``(y - x_new) . (x_new - x)`` (summed in float64): one pass for both."""
     total = 0.0
     for e in range(lo, hi):
         moved = y[e] - gradient[e] * step[e]
         moved = min(max(moved, np.float32(0.0)), np.float32(1.0))
-        gradient[e] = moved
         total += (y[e] - moved) * (moved - x[e])
+        x[e] = moved + factor * (moved - x[e])
+        gradient[e] = moved
     return total
-
-
-@numba.njit(nogil=True, cache=True, boundscheck=False)
-def _extrapolate(x_new, x, factor, lo, hi):
-    """Elements ``lo:hi`` of ``x_new + factor (x_new - x)``, over ``x``."""
-    for e in range(lo, hi):
-        x[e] = x_new[e] + factor * (x_new[e] - x[e])
 
 
 class CompiledOperator:
@@ -213,14 +206,9 @@ class CompiledOperator:
         return out
 
 
-def clipped_step(y, x, gradient, step, spans) -> float:
-    """``x_new = clip01(y - step * gradient)`` over ``gradient``, one compiled pass per element span
-    (on the thread pool), and the restart test ``(y - x_new) . (x_new - x)``, summed span by span."""
+def step_and_extrapolate(y, x, gradient, step, factor: float, spans) -> float:
+    """The fast solve's element-wise work in one compiled pass per element span (on the thread
+    pool): ``x_new = clip01(y - step * gradient)`` over ``gradient``, ``x_new + factor (x_new - x)``
+    over ``x``, and the restart test ``(y - x_new) . (x_new - x)``, summed span by span."""
     flat = [a.reshape(-1) for a in (y, x, gradient, step)]
-    return float(sum(parallel_map(lambda span: _step(*flat, *span), spans)))
-
-
-def extrapolated(x_new, x, factor: float, spans) -> None:
-    """``x_new + factor (x_new - x)`` over ``x``, one compiled pass per element span."""
-    flat_new, flat = x_new.reshape(-1), x.reshape(-1)
-    parallel_map(lambda span: _extrapolate(flat_new, flat, np.float32(factor), *span), spans)
+    return float(sum(parallel_map(lambda span: _step(*flat, np.float32(factor), *span), spans)))

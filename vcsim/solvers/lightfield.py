@@ -121,14 +121,11 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
         # ---- preconditioned gradient step at the extrapolated point, clipped to the box ----
         residual = arrays.apply(y) - target
         history.append(arrays.mean_square(residual))
-        x_new, uphill = arrays.step(y, x, arrays.adjoint(residual), step)
         # ---- restart when momentum points uphill, else Nesterov extrapolation ----
-        if uphill > 0:
-            t, y = 1.0, x_new
-        else:
-            t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
-            y = arrays.extrapolate(x_new, x, (t - 1.0) / t_new)
-            t = t_new
+        t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
+        x_new, uphill, y_next = arrays.step_and_extrapolate(y, x, arrays.adjoint(residual), step,
+                                                            (t - 1.0) / t_new)
+        t, y = (1.0, x_new) if uphill > 0 else (t_new, y_next)
         x = x_new
         bar.update(1)
         if _stalled(history, window, tol_db) or (stop_objective is not None
