@@ -102,6 +102,8 @@ class LightFieldProjection:
     cfg        :class:`~vcsim.config.DisplayConfig` (display + eye)       required
     quadrature :class:`Quadrature` (pupil/hole integration resolution)    Quadrature()
     dtype      float type of the stored matrix (float32 for speed)        float32
+    explicit   build the explicit matrix now; False: on first use, for   True
+               an operator that factorises per axis (:meth:`factorised`)
     ========== ========================================================= ==========
 
     ``apply`` maps (k h, k w[, C]) patterns to (h, w[, C]) perceived images, ``adjoint`` back;
