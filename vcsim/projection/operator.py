@@ -123,6 +123,7 @@ class LightFieldProjection:
         self.perceived_shape = (cfg.lightfield_height, cfg.lightfield_width)
         self.pattern_shape = (cfg.panel.height_px, cfg.panel.width_px)
         self._dtype = np.dtype(dtype)
+        self._factors = None                     # factorised()'s terms of the geometric operator, once built
         # explicit=False: an operator that factorises per axis keeps its terms and builds the explicit
         # matrix on first use (what the numba backend's solve needs is the terms alone)
         lazy = not explicit and hardware.field_landing is None and \
@@ -231,9 +232,9 @@ class LightFieldProjection:
         geometric optics or traced across the field: only the explicit matrix holds those."""
         if self._terms is not None or self._tables is None:
             return self._terms
-        if not isinstance(self._tables, KroneckerTerms):
-            self._tables = KroneckerTerms.separable(*self._tables, self.cfg, self.dtype)
-        return self._tables
+        if self._factors is None:
+            self._factors = KroneckerTerms.separable(*self._tables, self.cfg, self.dtype)
+        return self._factors
 
     @property
     def stored_values(self) -> int:

@@ -63,7 +63,7 @@ def pick_backend(name: str | None = None, P=None) -> str:
     if name is None:
         if backend_problem("cuda") is None:
             return "cuda"
-        return "numba" if backend_problem("numba") is None and (P is None or factorises(P)) else "numpy"
+        return "numba" if (P is None or factorises(P)) and backend_problem("numba") is None else "numpy"
     problem = backend_problem(name)
     if problem:
         raise VcsimError(problem)
