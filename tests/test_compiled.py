@@ -18,7 +18,7 @@ from vcsim.errors import VcsimError
 from vcsim.images.patterns import scaled_target
 from vcsim.images.targets import make_target
 from vcsim.projection import LightFieldProjection, StackedProjection, offset_configs, projection_for
-from vcsim.solvers.backends import arrays_for
+from vcsim.solvers.backends import NumpyArrays, arrays_for
 from vcsim.solvers.lightfield import solve_fast
 
 SMALL = 24      # pinholes per side
@@ -73,6 +73,34 @@ def test_another_number_of_views():
     forward, back = P.apply(pattern), P.adjoint(perceived)
     assert np.abs(arrays.get(arrays.apply(arrays.put(pattern))) - forward).max() <= 5e-6 * forward.max()
     assert np.abs(arrays.get(arrays.adjoint(arrays.put(perceived, perceived=True))) - back).max() <= 5e-6 * back.max()
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_one_fused_step_is_the_numpy_paths_step(projection, channels):
+    """The adjoint, clipped step and extrapolation in one pass (its rows and columns that no cell
+    sees left alone) against NumPy's three passes, from a y and x that agree where no cell sees."""
+    y, residual = _random(projection, channels, seed=4)
+    rng = np.random.default_rng(5)
+    weight = projection.adjoint(np.ones(projection.perceived_shape))
+    unseen = (weight == 0)[..., None] if channels == 3 else weight == 0
+    x = np.where(unseen, y, rng.random(y.shape)).astype(np.float32)
+    step = np.broadcast_to(rng.random(y.shape[:2] + y.shape[2:]).astype(np.float32), y.shape).copy()
+    step = np.where(unseen, 0, step).astype(np.float32)
+    reference = NumpyArrays(projection).gradient_step(y.copy(), x.copy(), residual, step.copy(), 0.4)
+    arrays = arrays_for(projection, "numba", channels)
+    ours = arrays.gradient_step(*(arrays.put(a) for a in (y, x)), arrays.put(residual, perceived=True),
+                                arrays.put(step), 0.4)
+    assert ours[1] == pytest.approx(reference[1], rel=1e-4, abs=1e-6)       # the restart test
+    assert np.abs(arrays.get(ours[0]) - reference[0]).max() <= 1e-5        # x_new
+    extrapolated = NumpyArrays(projection).extrapolate(reference[0].copy(), x.copy(), 0.4)
+    assert np.abs(arrays.get(ours[2]) - extrapolated).max() <= 1e-5
+
+
+def test_the_adjoint_keeps_one_pinhole_rows_window_of_cell_rows():
+    """The cells a pinhole's rows see move down with it: the adjoint holds a few cell rows' U, not all."""
+    P = LightFieldProjection(load_config("ipod-touch4"), explicit=False)
+    operator = arrays_for(P, "numba", 1).operator
+    assert operator.ring <= operator.h // 8
 
 
 @pytest.mark.parametrize("colour", [False, True])

@@ -17,8 +17,11 @@ def scaled_target(target: np.ndarray, bias: float) -> np.ndarray:
 
 def uncorrected_pattern(image: np.ndarray, pixels_per_pinhole: int) -> np.ndarray:
     """The image shown as is: every pinhole's k x k pixels all show its value."""
-    k = pixels_per_pinhole
-    return np.repeat(np.repeat(np.asarray(image), k, axis=0), k, axis=1)
+    k, image = pixels_per_pinhole, np.asarray(image)
+    h, w = image.shape[:2]
+    blocks = np.empty((h, k, w, k) + image.shape[2:], dtype=image.dtype)
+    blocks[...] = image[:, None, :, None]                           # one pass, a new array
+    return blocks.reshape((h * k, w * k) + image.shape[2:])
 
 
 def as_rgb(image) -> np.ndarray:

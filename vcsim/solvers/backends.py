@@ -123,13 +123,13 @@ def _module(backend: str):
 
 
 class Iterations:
-    """What every backend's arrays share: :meth:`step_and_extrapolate` from their ``step`` and
+    """What every backend's arrays share: :meth:`gradient_step` from their ``adjoint``, ``step`` and
     ``extrapolate`` (the extrapolation only when the step does not restart)."""
 
-    def step_and_extrapolate(self, y, x, gradient, step, factor: float):
-        """``(x_new, uphill, y_next)``: the clipped step (over ``gradient``), the restart test, and
+    def gradient_step(self, y, x, residual, step, factor: float):
+        """``(x_new, uphill, y_next)``: the clipped step along ``P^T residual``, the restart test, and
         ``x_new + factor (x_new - x)`` (over ``x``) unless the test restarts (then ``x_new``)."""
-        x_new, uphill = self.step(y, x, gradient, step)
+        x_new, uphill = self.step(y, x, self.adjoint(residual), step)
         return x_new, uphill, x_new if uphill > 0 else self.extrapolate(x_new, x, factor)
 
 
@@ -203,6 +203,7 @@ class CompiledArrays(NumpyArrays):
 
     def __init__(self, P, channels: int, operator):
         self.operator, self.channels, self.perceived_shape = operator, channels, P.perceived_shape
+        self._buffers: list[np.ndarray] = []
 
     def put(self, array: np.ndarray, perceived: bool = False) -> np.ndarray:
         array = np.asarray(array, dtype=np.float32)
@@ -218,15 +219,24 @@ class CompiledArrays(NumpyArrays):
         return np.stack([self.operator.apply(p) for p in view])
 
     def adjoint(self, perceived: np.ndarray) -> np.ndarray:
-        out = np.empty((perceived.shape[0],) + self.operator.view_shape, dtype=np.float32)
+        out = np.zeros((perceived.shape[0],) + self.operator.view_shape, dtype=np.float32)
         for plane, target in zip(perceived, out):
             self.operator.adjoint(plane, target)
         return out
 
-    def step_and_extrapolate(self, y, x, gradient, step, factor: float):
-        """Both in one compiled pass (:func:`vcsim.solvers.compiled.step_and_extrapolate`)."""
-        from vcsim.solvers.compiled import step_and_extrapolate
-        return gradient, step_and_extrapolate(y, x, gradient, step, factor, self._spans(y.size)), x
+    def gradient_step(self, y, x, residual, step, factor: float):
+        """The adjoint and the step in one compiled pass per pattern row
+        (:meth:`~vcsim.solvers.compiled.CompiledOperator.adjoint`), the extrapolation always
+        (over ``x``; the solve takes ``x_new`` on a restart). x_new goes into a third array beside
+        ``y`` and ``x``, recycled: the solve's iterates rotate through three arrays, all of them the
+        start pattern where no cell sees (the pass leaves those pixels alone; they never move)."""
+        if not any(x is b for b in self._buffers) or not any(y is b for b in self._buffers):
+            self._buffers = [x] + ([] if y is x else [y])
+            self._buffers += [x.copy() for _ in range(3 - len(self._buffers))]
+        out = next(b for b in self._buffers if b is not x and b is not y)
+        uphill = sum(self.operator.adjoint(plane, o, (yc, xc, sc), factor)
+                     for plane, o, yc, xc, sc in zip(residual, out, y, x, step))
+        return out, uphill, x
 
 
 class SlicedMatrix:

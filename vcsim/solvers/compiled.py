@@ -14,11 +14,16 @@ gather, which is what bounds SciPy's CSR product (one value at a time, about 1 n
 * **Taps.** Each term's x operator Ax_r is held, for each segment of :data:`SEGMENT` cells, as its
   taps: the (dx, s) pairs that some cell of the segment sees, each with its weights over the run
   of the segment's cells from the first to the last that sees it (zeros between).
+* **Seen columns.** Only the spans of a view-layout row that some tap reads are computed (on
+  the iPod about 93 % of a row: the rest is the padding and places no cell sees); pattern rows
+  no cell sees are skipped (about 30 %: views that miss the pupil).
 * **Apply**, cell row by cell row: ``T_r = Ay_r[i] L`` (the few pattern rows the cell row sees,
   whole rows at a time), then ``out[i, run] += w_tap * T_r[tap's run]`` over the terms and taps.
-* **Adjoint:** ``U_r[i, tap's run] += w_tap * y[i, run]`` over the terms and taps (:func:`_spread`),
-  then each pattern row ``a`` is ``sum Ay_r[i, a] U_r[i]`` over the (r, i) that see it, the U_r[i] of
-  a window of cell rows kept while the rows move down (:func:`_adjoint_rows`).
+* **Adjoint:** ``U_r[i, tap's run] += w_tap * y[i, run]`` over the terms and taps, then each pattern
+  row ``a`` is ``sum Ay_r[i, a] U_r[i]`` over the (r, i) that see it, the U_r[i] of a window of
+  cell rows kept while the pinhole rows move down (:func:`_adjoint_rows`). In the solve each
+  pattern row goes straight on to the clipped step and the extrapolation while it is in cache
+  (:func:`_step_row`): the gradient is never stored.
 
 Exact: the same sums as the NumPy path's Kronecker products, in another order (float32: within
 5e-6 of the largest value; ``tests/test_compiled.py`` checks the products, the adjoint identity,
@@ -39,10 +44,11 @@ SEGMENT = 128       # cells per segment of the x taps (64, 128 and 256 timed ali
 
 
 @numba.njit(nogil=True, cache=True, boundscheck=False)
-def _taps(weight, base, first, last, start, r, cells, wide, spread):
+def _taps(taps, r, cells, wide, spread):
     """Term r's x taps between one row of cells (``cells``, w values) and one padded view-layout row
     (``wide``): ``cells[run] += w_tap * wide[tap's run]`` (the apply), or with ``spread`` the other
     way, ``wide[tap's run] += w_tap * cells[run]`` (the adjoint)."""
+    weight, base, first, last, start = taps
     w, segment = cells.size, weight.shape[1]
     groups = -(-w // segment)
     for g in range(groups):
@@ -60,70 +66,90 @@ def _taps(weight, base, first, last, start, r, cells, wide, spread):
 
 
 @numba.njit(nogil=True, cache=True, boundscheck=False)
-def _apply_rows(indptr, indices, data, weight, base, first, last, start, view, out, lo, hi):
+def _clear(row, columns):
+    """Zero the seen columns of one view-layout row (the rest is never read)."""
+    for m in range(columns.shape[0]):
+        row[columns[m, 0]:columns[m, 1]] = 0
+
+
+@numba.njit(nogil=True, cache=True, boundscheck=False)
+def _add_scaled(row, a, source, columns):
+    """``row += a * source`` over the seen columns."""
+    for m in range(columns.shape[0]):
+        lo, hi = columns[m, 0], columns[m, 1]
+        into, add = row[lo:hi], source[lo:hi]          # from 0: no negative-index test, so it vectorises
+        for c in range(hi - lo):
+            into[c] += a * add[c]
+
+
+@numba.njit(nogil=True, cache=True, boundscheck=False)
+def _apply_rows(ay, taps, columns, view, out, lo, hi):
     """Cell rows ``lo:hi`` of P l: ``T_r = Ay_r[i] L`` for every term, then the x taps (module doc)."""
+    indptr, indices, data = ay
     h = out.shape[0]
-    terms = (start.size - 1) // -(-out.shape[1] // weight.shape[1])
+    terms = (taps[4].size - 1) // -(-out.shape[1] // taps[0].shape[1])
     rows = np.empty((terms, view.shape[1]), dtype=view.dtype)
     for i in range(lo, hi):
         for r in range(terms):
-            t = rows[r]
-            t[:] = 0
+            _clear(rows[r], columns)
             for k in range(indptr[r * h + i], indptr[r * h + i + 1]):
-                a = data[k]
-                source = view[indices[k]]
-                for c in range(t.size):
-                    t[c] += a * source[c]
+                _add_scaled(rows[r], data[k], view[indices[k]], columns)
         out[i] = 0
         for r in range(terms):
-            _taps(weight, base, first, last, start, r, out[i], rows[r], False)
+            _taps(taps, r, out[i], rows[r], False)
+
+
+@numba.njit(nogil=True, cache=True, boundscheck=False, fastmath={"reassoc"})
+def _step_row(gradient, columns, y, x, step, out, factor):
+    """One pattern row of ``x_new = clip01(y - step * gradient)`` (into ``out``) and of the
+    extrapolation ``x_new + factor (x_new - x)`` (over ``x``), over the seen columns; returns the
+    row's part of the restart test ``(y - x_new) . (x_new - x)``, summed in float64."""
+    total = 0.0
+    for m in range(columns.shape[0]):
+        lo, hi = columns[m, 0], columns[m, 1]
+        g, yc, xc, sc, oc = gradient[lo:hi], y[lo:hi], x[lo:hi], step[lo:hi], out[lo:hi]
+        for c in range(hi - lo):
+            moved = min(max(yc[c] - g[c] * sc[c], np.float32(0.0)), np.float32(1.0))
+            total += (yc[c] - moved) * (moved - xc[c])
+            xc[c] = moved + factor * (moved - xc[c])
+            oc[c] = moved
+    return total
 
 
 @numba.njit(nogil=True, cache=True, boundscheck=False)
-def _spread(weight, base, first, last, start, y, spread):
-    """``U_r = y Ax_r`` of one cell row ``y`` for every term r, into ``spread[r]``."""
-    for r in range(spread.shape[0]):
-        spread[r] = 0
-        _taps(weight, base, first, last, start, r, y, spread[r], True)
-
-
-@numba.njit(nogil=True, cache=True, boundscheck=False)
-def _adjoint_rows(indptr, term, cell, data, weight, base, first, last, start, perceived, out, ring, lo, hi):
+def _adjoint_rows(ay_t, taps, columns, perceived, ring, lo, hi, out, stepping, factor, totals):
     """Pattern rows ``lo:hi`` of P^T y: row a is ``sum Ay_r[i, a] U_r[i]`` over the non-zeros (r, i) of
     ``Ay^T``'s row a in index order. The U_r[i] of a window of cell rows are kept in ``ring`` (slot
-    i mod its size), each computed once, when row a first needs cell row i (the cells a row sees move
-    down with it, :meth:`CompiledOperator.ring_size`)."""
+    i mod its size), each computed once, when row a first needs cell row i (the cells a pinhole's
+    rows see move down with it, :meth:`CompiledOperator.ring_size`).
+
+    With ``stepping = (y, x, step)`` each row goes straight on to the solve's step
+    (:func:`_step_row`, its part of the restart test into ``totals[a]``) and ``out`` is x_new;
+    with empty arrays there, ``out`` is the product. Rows and columns no cell sees are left
+    alone (zeros of the product; the step would keep them, y = x = the start there)."""
+    indptr, term, cell, data = ay_t
     slots = ring.shape[0]
     held = np.full(slots, -1, dtype=np.int64)                # the cell row each slot holds
-    n = out.shape[1]
+    y, x, step = stepping
+    fused = y.size > 0
+    gradient = np.empty(out.shape[1], dtype=out.dtype)
     for a in range(lo, hi):
-        row = out[a]
-        row[:] = 0
+        if indptr[a] == indptr[a + 1]:
+            continue
+        row = gradient if fused else out[a]
+        _clear(row, columns)
         for k in range(indptr[a], indptr[a + 1]):
             i = cell[k]
             slot = i % slots
             if held[slot] != i:
-                _spread(weight, base, first, last, start, perceived[i], ring[slot])
+                spread = ring[slot]
+                for r in range(spread.shape[0]):
+                    _clear(spread[r], columns)
+                    _taps(taps, r, perceived[i], spread[r], True)
                 held[slot] = i
-            v = data[k]
-            source = ring[slot, term[k]]
-            for c in range(n):
-                row[c] += v * source[c]
-
-
-@numba.njit(nogil=True, cache=True, boundscheck=False, fastmath={"reassoc"})
-def _step(y, x, gradient, step, factor, lo, hi):
-    """Elements ``lo:hi`` of ``x_new = clip01(y - step * gradient)`` (over ``gradient``) and of the
-    extrapolation ``x_new + factor (x_new - x)`` (over ``x``), returning their part of the restart
-    test ``(y - x_new) . (x_new - x)`` (summed in float64): one pass for both."""
-    total = 0.0
-    for e in range(lo, hi):
-        moved = y[e] - gradient[e] * step[e]
-        moved = min(max(moved, np.float32(0.0)), np.float32(1.0))
-        total += (y[e] - moved) * (moved - x[e])
-        x[e] = moved + factor * (moved - x[e])
-        gradient[e] = moved
-    return total
+            _add_scaled(row, data[k], ring[slot, term[k]], columns)
+        if fused:
+            totals[a] = _step_row(row, columns, y[a], x[a], step[a], out[a], factor)
 
 
 class CompiledOperator:
@@ -151,22 +177,35 @@ class CompiledOperator:
         seen = self.weight != 0                                         # each tap's cells: one run of them
         self.first = np.argmax(seen, axis=1).astype(np.int64)
         self.last = (SEGMENT - np.argmax(seen[:, ::-1], axis=1)).astype(np.int64)
-        self._indices = self.ay.indices.view(np.uint32)
+        self.taps = (self.weight, self.base, self.first, self.last, self.start)
+        self.columns = self.seen_columns()
         self._term, self._cell = np.divmod(self.ay_t.indices.astype(np.int64), self.h)   # Ay^T's (r, i)
         self.ring = self.ring_size()
 
+    def seen_columns(self) -> np.ndarray:
+        """The (lo, hi) spans of a view-layout row that some tap reads: the pixels some cell sees
+        (about 70 % of a row on the iPod: the rest are views that miss the pupil, and the padding)."""
+        edges = np.zeros(self.k * self.width + 1, dtype=np.int64)
+        np.add.at(edges, self.base + self.first, 1)
+        np.add.at(edges, self.base + self.last, -1)
+        seen = np.concatenate([[False], np.cumsum(edges)[:-1] > 0, [False]])
+        return np.flatnonzero(np.diff(seen)).reshape(-1, 2).astype(np.int64)
+
     def ring_size(self) -> int:
-        """Cell rows of U the adjoint keeps at once: the widest window of cell rows one pattern row
-        sees, plus one, when the windows move down with the rows (else every cell row: no reuse)."""
-        counts = np.diff(self.ay_t.indptr)
-        seen = counts > 0
-        if not seen.any():
+        """Cell rows of U the adjoint keeps at once: the widest window of cell rows that one pinhole's
+        k pattern rows see, when these windows move down with the pinhole rows (else every cell row:
+        no reuse). Per pinhole row, not per pattern row: the k places under one pinhole see cells a
+        view apart, so the window of each pattern row jumps back at each pinhole's first place."""
+        bounds = self.ay_t.indptr[::self.k]                            # each pinhole row's non-zeros
+        if bounds[-1] != self.ay_t.indptr[-1]:
+            bounds = np.append(bounds, self.ay_t.indptr[-1])
+        starts = bounds[:-1][np.diff(bounds) > 0]
+        if starts.size == 0:
             return 1
-        first = np.minimum.reduceat(self._cell, self.ay_t.indptr[:-1][seen])
-        last = np.maximum.reduceat(self._cell, self.ay_t.indptr[:-1][seen])
+        first, last = np.minimum.reduceat(self._cell, starts), np.maximum.reduceat(self._cell, starts)
         if np.any(np.diff(first) < 0) or np.any(np.diff(last) < 0):
             return self.h
-        return int((last - first).max()) + 2
+        return int((last - first).max()) + 1
 
     @property
     def view_shape(self) -> tuple[int, int]:
@@ -189,26 +228,23 @@ class CompiledOperator:
     def apply(self, view: np.ndarray) -> np.ndarray:
         """P l for one channel, l in the view layout: (h, w)."""
         out = np.empty((self.h, self.w), dtype=np.float32)
-        parallel_map(lambda span: _apply_rows(self.ay.indptr, self._indices, self.ay.data, self.weight, self.base,
-                                              self.first, self.last, self.start, view, out, *span),
-                     split_range(self.h))
+        ay = (self.ay.indptr, self.ay.indices.view(np.uint32), self.ay.data)
+        parallel_map(lambda span: _apply_rows(ay, self.taps, self.columns, view, out, *span), split_range(self.h))
         return out if self.scale is None else out * self.scale[..., 0]
 
-    def adjoint(self, perceived: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """P^T y for one channel, written to ``out`` in the view layout: (n_y, k Q')."""
+    def adjoint(self, perceived: np.ndarray, out: np.ndarray, stepping=None, factor: float = 0.0) -> float:
+        """P^T y for one channel into ``out`` (zeros, the view layout (n_y, k Q')); or with
+        ``stepping = (y, x, step)`` the solve's step from it (:func:`_adjoint_rows`): x_new into
+        ``out``, the extrapolation over ``x``, returning the restart test (summed row by row, in
+        one fixed order whatever the threads)."""
         y = perceived if self.scale is None else perceived * self.scale[..., 0]
         y = np.ascontiguousarray(y, dtype=np.float32)
+        none = np.empty((0, 0), dtype=np.float32)
+        stepping = (none, none, none) if stepping is None else stepping
+        totals = np.zeros(self.n_y)
+        ay_t = (self.ay_t.indptr, self._term, self._cell, self.ay_t.data)
         def rows(span):
             ring = np.empty((self.ring, self.terms, self.k * self.width), dtype=np.float32)
-            _adjoint_rows(self.ay_t.indptr, self._term, self._cell, self.ay_t.data, self.weight, self.base,
-                          self.first, self.last, self.start, y, out, ring, *span)
+            _adjoint_rows(ay_t, self.taps, self.columns, y, ring, *span, out, stepping, np.float32(factor), totals)
         parallel_map(rows, split_range(self.n_y))
-        return out
-
-
-def step_and_extrapolate(y, x, gradient, step, factor: float, spans) -> float:
-    """The fast solve's element-wise work in one compiled pass per element span (on the thread
-    pool): ``x_new = clip01(y - step * gradient)`` over ``gradient``, ``x_new + factor (x_new - x)``
-    over ``x``, and the restart test ``(y - x_new) . (x_new - x)``, summed span by span."""
-    flat = [a.reshape(-1) for a in (y, x, gradient, step)]
-    return float(sum(parallel_map(lambda span: _step(*flat, np.float32(factor), *span), spans)))
+        return float(np.sum(totals))

@@ -65,7 +65,7 @@ def _finish(P, goal, x, iterations, start, method, perceived=None) -> SolveResul
                        time.perf_counter() - start, method)
 
 
-def _start(P, goal) -> np.ndarray:
+def _start(P, goal, dtype=np.float64) -> np.ndarray:
     """The uncorrected pattern for ``goal``: each pinhole shows its scaled target value in all views.
 
     A stacked operator (:mod:`vcsim.solvers.stacked`) has one goal block per configuration,
@@ -74,7 +74,7 @@ def _start(P, goal) -> np.ndarray:
     k = P.cfg.mask.pixels_per_pinhole
     rows = P.pattern_shape[0] // k
     blocks = goal.reshape((goal.shape[0] // rows, rows) + goal.shape[1:])
-    return np.clip(uncorrected_pattern(blocks.mean(axis=0), k), 0, 1)
+    return uncorrected_pattern(np.clip(blocks.mean(axis=0), 0, 1).astype(dtype), k)
 
 
 def _check_goal(P, goal):
@@ -106,7 +106,7 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
     weight = grey.get(grey.adjoint(grey.put(np.ones(P.perceived_shape, dtype=np.float32), perceived=True)))
     dtype = weight.dtype                                             # the operator's float type
     target = goal.astype(dtype)
-    x = _start(P, goal).astype(dtype)
+    x = _start(P, goal, dtype)
     row_max = float(grey.get(grey.apply(grey.put(np.ones(P.pattern_shape, dtype=dtype)))).max())  # >= lambda_max
     # the step D^-1 / (2 max P 1) on the squared residual's gradient 2 P^T r: D^-1 / max P 1 on P^T r
     step = np.where(weight > 0, 1.0 / (row_max * np.maximum(weight, 1e-30)), 0.0).astype(dtype)
@@ -123,8 +123,7 @@ def solve_fast(P, goal, *, tol_db: float = 0.01, window: int = 10, max_iter: int
         history.append(arrays.mean_square(residual))
         # ---- restart when momentum points uphill, else Nesterov extrapolation ----
         t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
-        x_new, uphill, y_next = arrays.step_and_extrapolate(y, x, arrays.adjoint(residual), step,
-                                                            (t - 1.0) / t_new)
+        x_new, uphill, y_next = arrays.gradient_step(y, x, residual, step, (t - 1.0) / t_new)
         t, y = (1.0, x_new) if uphill > 0 else (t_new, y_next)
         x = x_new
         bar.update(1)
