@@ -15,8 +15,8 @@ gather, which is what bounds SciPy's CSR product (one value at a time, about 1 n
   taps: the (dx, s) pairs that some cell of the segment sees, each with its weights over the run
   of the segment's cells from the first to the last that sees it (zeros between).
 * **Seen columns.** Only the spans of a view-layout row that some tap reads are computed (on
-  the iPod about 93 % of a row: the rest is the padding and places no cell sees); pattern rows
-  no cell sees are skipped (about 30 %: views that miss the pupil).
+  the iPod 87-93 % of a row: the rest is the padding and places no cell sees); pattern rows
+  no cell sees are skipped (28-29 %: views that miss the pupil).
 * **Apply**, cell row by cell row: ``T_r = Ay_r[i] L`` (the few pattern rows the cell row sees,
   whole rows at a time), then ``out[i, run] += w_tap * T_r[tap's run]`` over the terms and taps.
 * **Adjoint:** ``U_r[i, tap's run] += w_tap * y[i, run]`` over the terms and taps, then each pattern
@@ -184,7 +184,7 @@ class CompiledOperator:
 
     def seen_columns(self) -> np.ndarray:
         """The (lo, hi) spans of a view-layout row that some tap reads: the pixels some cell sees
-        (about 70 % of a row on the iPod: the rest are views that miss the pupil, and the padding)."""
+        (87-93 % of a row on the iPod: the rest is the padding and places no cell sees)."""
         edges = np.zeros(self.k * self.width + 1, dtype=np.int64)
         np.add.at(edges, self.base + self.first, 1)
         np.add.at(edges, self.base + self.last, -1)
