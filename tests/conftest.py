@@ -1,6 +1,14 @@
 """Shared fixtures: the renderer (a usable Mitsuba back-end, or one failure line) and a seeded generator."""
 
-import numpy as np
+import os
+import sys
+
+if os.environ.get("PYTEST_XDIST_WORKER") and "numpy" not in sys.modules:
+    # Two test processes on two cores: OpenBLAS's own threads would spin-wait against the other
+    # process (a pair of heavy test files ran 1.2-1.6x slower with them). Set before NumPy loads it.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 import pytest
 
 

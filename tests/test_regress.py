@@ -34,7 +34,7 @@ def test_references_are_committed_with_the_configs_that_made_them(case):
     assert np.all(ref["variance"] > 0)
 
 
-CALM_SEEDS = {"ipod-crop-air-film": 2}   # a film render takes ~7 s: 2 seeds here, 20 by `vcsim regress --prove`
+CALM_SEEDS = {"ipod-crop-air-film": 1}   # a film render takes 10-25 s: 1 seed here, 20 by `vcsim regress --prove`
 
 
 def test_passes_on_many_seeds_and_fails_on_a_mask_shift_and_a_one_percent_exposure_change(case):
