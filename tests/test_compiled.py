@@ -103,6 +103,16 @@ def test_the_adjoint_keeps_one_pinhole_rows_window_of_cell_rows():
     assert operator.ring <= operator.h // 8
 
 
+def test_the_adjoints_ring_is_a_cache_so_any_size_gives_the_same_product(projection):
+    """A cell row's U missing from the ring is computed again: the ring's size sets the speed only."""
+    _, perceived = _random(projection, 1, seed=4)
+    arrays = arrays_for(projection, "numba", 1)
+    reference = arrays.get(arrays.adjoint(arrays.put(perceived, perceived=True)))
+    for ring in (1, 2, arrays.operator.h):
+        arrays.operator.ring = ring
+        assert np.array_equal(arrays.get(arrays.adjoint(arrays.put(perceived, perceived=True))), reference), ring
+
+
 @pytest.mark.parametrize("colour", [False, True])
 def test_the_solve_reaches_the_numpy_paths_objective_and_image(colour):
     P = LightFieldProjection(load_config("ipod-touch4").cropped(SMALL, SMALL - 4))
