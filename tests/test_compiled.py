@@ -84,8 +84,7 @@ def test_one_fused_step_is_the_numpy_paths_step(projection, channels):
     weight = projection.adjoint(np.ones(projection.perceived_shape))
     unseen = (weight == 0)[..., None] if channels == 3 else weight == 0
     x = np.where(unseen, y, rng.random(y.shape)).astype(np.float32)
-    step = np.broadcast_to(rng.random(y.shape[:2] + y.shape[2:]).astype(np.float32), y.shape).copy()
-    step = np.where(unseen, 0, step).astype(np.float32)
+    step = np.where(unseen, 0, rng.random(y.shape)).astype(np.float32)
     reference = NumpyArrays(projection).gradient_step(y.copy(), x.copy(), residual, step.copy(), 0.4)
     arrays = arrays_for(projection, "numba", channels)
     ours = arrays.gradient_step(*(arrays.put(a) for a in (y, x)), arrays.put(residual, perceived=True),
@@ -103,13 +102,13 @@ def test_the_adjoint_keeps_one_pinhole_rows_window_of_cell_rows():
     assert operator.ring <= operator.h // 8
 
 
-def test_the_adjoints_ring_is_a_cache_so_any_size_gives_the_same_product(projection):
+def test_the_adjoints_ring_is_a_cache_so_any_size_gives_the_same_product(projection, monkeypatch):
     """A cell row's U missing from the ring is computed again: the ring's size sets the speed only."""
     _, perceived = _random(projection, 1, seed=4)
-    arrays = arrays_for(projection, "numba", 1)
+    arrays = arrays_for(projection, "numba", 1)         # its operator is kept with the projection
     reference = arrays.get(arrays.adjoint(arrays.put(perceived, perceived=True)))
     for ring in (1, 2, arrays.operator.h):
-        arrays.operator.ring = ring
+        monkeypatch.setattr(arrays.operator, "ring", ring)
         assert np.array_equal(arrays.get(arrays.adjoint(arrays.put(perceived, perceived=True))), reference), ring
 
 

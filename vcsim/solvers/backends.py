@@ -198,8 +198,8 @@ class NumpyArrays(Iterations):
 
 class CompiledArrays(NumpyArrays):
     """The fast solve for ``--backend numba`` (:mod:`vcsim.solvers.compiled`): patterns in the view
-    layout, one plane per channel (C, n_y, k Q'), perceived images as (C, h, w); the element-wise
-    work compiled too, over the NumPy path's spans."""
+    layout, one plane per channel (C, n_y, k Q'), perceived images as (C, h, w); the solve's step
+    compiled into the adjoint's pass (:meth:`gradient_step`)."""
 
     def __init__(self, P, channels: int, operator):
         self.operator, self.channels, self.perceived_shape = operator, channels, P.perceived_shape
